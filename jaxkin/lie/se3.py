@@ -19,7 +19,16 @@ import jax.numpy as jnp
 
 from jaxkin.lie import so3
 from jaxkin.lie._numerics import as_float, check_trailing
-from jaxkin.lie.so3 import _jacobian_coefficients, _series, jacobian_series_threshold
+from jaxkin.lie.so3 import (
+    _entries,
+    _half_angle,
+    _jacobian_coefficients,
+    _log_components,
+    _mat_mul,
+    _mat_vec,
+    _series,
+    jacobian_series_threshold,
+)
 
 __all__ = [
     "hat",
@@ -66,6 +75,24 @@ def _assemble(R: jax.Array, p: jax.Array) -> jax.Array:
         jnp.array([0.0, 0.0, 0.0, 1.0], dtype=R.dtype), (*top.shape[:-2], 1, 4)
     )
     return jnp.concatenate([top, bottom], axis=-2)
+
+
+def _stack4(rows) -> jax.Array:
+    """Stack a 4x4 nested list of (...) arrays into (..., 4, 4)."""
+    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def _stack_transform(R, p) -> jax.Array:
+    """[[R, p], [0, 0, 0, 1]] from a nested 3x3 list R and a 3-list p of (...) arrays.
+
+    The entries may have different (broadcastable) shapes; all are broadcast to a common one.
+    One stack of sixteen scalars: XLA fuses it with the arithmetic that produced them.
+    """
+    shape = jnp.broadcast_shapes(*(e.shape for row in R for e in row), *(e.shape for e in p))
+    dtype = R[0][0].dtype
+    zero, one = jnp.zeros(shape, dtype), jnp.ones(shape, dtype)
+    rows = [[*R[i], p[i]] for i in range(3)] + [[zero, zero, zero, one]]
+    return _stack4([[jnp.broadcast_to(e, shape) for e in row] for row in rows])
 
 
 def from_rotation_translation(R: jax.Array, p: jax.Array) -> jax.Array:
@@ -119,23 +146,25 @@ def vee(X: jax.Array) -> jax.Array:
     return jnp.concatenate([so3.vee(X[..., :3, :3]), X[..., :3, 3]], axis=-1)
 
 
-def _cross(a, b):
-    return jnp.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
+def _coef(c) -> jax.Array:
+    """(...) -> (..., 1, 1), to scale a stack of matrices.
+
+    Written as a broadcast on purpose: XLA's CPU backend then computes the coefficient once
+    per element (its divisions are not duplicated into a consumer that reuses them) instead of
+    once per matrix entry, as it would inside a fused stack.
+    """
+    return c[..., None, None]
 
 
 def exp(xi: jax.Array) -> jax.Array:
     """Transform of exponential coordinates (MR Prop. 3.25, eq. 3.88).
 
     T = [[exp([w]), G v], [0, 1]] with G = I + B [w] + C [w]^2 = J_l(w), B = (1 - cos t)/t^2,
-    C = (t - sin t)/t^3, t = |w|. For w = 0 this is a pure translation by v. Series are
-    used for small t, so values and gradients are finite at w = 0.
+    C = (t - sin t)/t^3, t = |w|. The rotation and G share one sin/cos(t/2) pair:
+    exp([w]) = I + A [w] + B [w]^2 with A = sin(t)/t = 2 sin(t/2) cos(t/2)/t,
+    B = 2 sin^2(t/2)/t^2 and C = (t - 2 sin(t/2) cos(t/2))/t^3, which cancels for small t and
+    uses its series below `so3.jacobian_series_threshold`. For w = 0 this is a pure
+    translation by v; values and gradients are finite there.
 
     Args:
         xi: (..., 6) exponential coordinates (omega, v) (a unit screw axis times theta).
@@ -143,13 +172,39 @@ def exp(xi: jax.Array) -> jax.Array:
         (..., 4, 4) transforms.
     """
     xi = _check_twist(xi)
-    w, v = xi[..., :3], xi[..., 3:]
-    theta_sq = jnp.sum(w * w, axis=-1)
-    b, c, _ = _jacobian_coefficients(theta_sq)
-    wxv = _cross(w, v)
-    wdv = jnp.sum(w * v, axis=-1)
-    p = v + b[..., None] * wxv + c[..., None] * (w * wdv[..., None] - theta_sq[..., None] * v)
-    return _assemble(so3.exp(w), p)
+    x, y, z = xi[..., 0], xi[..., 1], xi[..., 2]
+    vx, vy, vz = xi[..., 3], xi[..., 4], xi[..., 5]
+    t_sq = x * x + y * y + z * z
+    qw, k, _, theta, sin_half, cos_half = _half_angle(t_sq)
+    a, b = 2.0 * k * qw, 2.0 * k * k
+    # theta is safe (1 below the small-angle threshold), so the masked closed form is finite.
+    c = jnp.where(
+        t_sq < jacobian_series_threshold(t_sq.dtype),
+        _series(t_sq, (1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800)),
+        (theta - 2.0 * sin_half * cos_half) / (theta * theta * theta),
+    )
+    # T = K0 + A K1 + B K2 + C K3 with [w]^2 = w w^T - t^2 I and G v as above.
+    o, l = jnp.zeros_like(x), jnp.ones_like(x)  # noqa: E741
+    wdv = x * vx + y * vy + z * vz
+    k0 = _stack4([[l, o, o, vx], [o, l, o, vy], [o, o, l, vz], [o, o, o, l]])
+    k1 = _stack4([[o, -z, y, o], [z, o, -x, o], [-y, x, o, o], [o, o, o, o]])
+    k2 = _stack4(
+        [
+            [x * x - t_sq, x * y, x * z, y * vz - z * vy],
+            [x * y, y * y - t_sq, y * z, z * vx - x * vz],
+            [x * z, y * z, z * z - t_sq, x * vy - y * vx],
+            [o, o, o, o],
+        ]
+    )
+    k3 = _stack4(
+        [
+            [o, o, o, wdv * x - t_sq * vx],
+            [o, o, o, wdv * y - t_sq * vy],
+            [o, o, o, wdv * z - t_sq * vz],
+            [o, o, o, o],
+        ]
+    )
+    return k0 + _coef(a) * k1 + _coef(b) * k2 + _coef(c) * k3
 
 
 def log(T: jax.Array) -> jax.Array:
@@ -158,7 +213,9 @@ def log(T: jax.Array) -> jax.Array:
     omega = so3.log(R) (angle in [0, pi]) and v = J_l(omega)^{-1} p with
     J_l^{-1} = I - [w]/2 + D [w]^2, D = (1 - (t/2) cot(t/2))/t^2; D stays finite on [0, pi],
     so the result and its gradient are finite for every rigid motion, rotations by pi
-    included.
+    included. cot(t/2) reuses the sine and cosine that so3.log reads from R, as
+    (1 + cos t)/sin t for cos t >= 0 and sin t/(1 - cos t) otherwise (0 at t = pi); below
+    `so3.jacobian_series_threshold` D uses its series, since the closed form cancels there.
 
     Args:
         T: (..., 4, 4) transforms.
@@ -166,14 +223,38 @@ def log(T: jax.Array) -> jax.Array:
         (..., 6) twists (omega, v).
     """
     T = _check_mat(T)
-    w = so3.log(T[..., :3, :3])
-    p = T[..., :3, 3]
-    theta_sq = jnp.sum(w * w, axis=-1)
-    _, _, d = _jacobian_coefficients(theta_sq)
-    wxp = _cross(w, p)
-    wdp = jnp.sum(w * p, axis=-1)
-    v = p - 0.5 * wxp + d[..., None] * (w * wdp[..., None] - theta_sq[..., None] * p)
-    return jnp.concatenate([w, v], axis=-1)
+    scale, (ux, uy, uz), theta, sin_t, cos_t = _log_components(_entries(T))
+    px, py, pz = T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]
+    t_sq = theta * theta
+    small = t_sq < jacobian_series_threshold(t_sq.dtype)
+    one = jnp.ones_like(t_sq)
+    # cot(t/2) = (1 + cos t) / sin t = sin t / (1 - cos t): the first for cos t >= 0 (as
+    # accurate as the half-angle cot near the series threshold, where 1 - cos t would lose
+    # digits), the second for cos t < 0 (finite at t = pi). Double where on both divisors.
+    pos = cos_t >= 0
+    cot_half = jnp.where(
+        pos,
+        (1.0 + cos_t) / jnp.where(small | ~pos, one, sin_t),
+        sin_t / jnp.where(pos, one, 1.0 - cos_t),
+    )
+    d_closed = (1.0 - 0.5 * theta * cot_half) / jnp.where(small, one, t_sq)
+    d = jnp.where(
+        small, _series(t_sq, (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160)), d_closed
+    )
+    # With omega = scale u: v = p - (omega x p)/2 + D (omega (omega . p) - t^2 p)
+    #   = (1 - D t^2) p + scale (-(u x p)/2) + D scale^2 (u . p) u.
+    o = jnp.zeros_like(px)
+    udp = ux * px + uy * py + uz * pz
+    x0 = jnp.stack([o, o, o, px, py, pz], axis=-1)
+    half_pxu = [0.5 * (uz * py - uy * pz), 0.5 * (ux * pz - uz * px), 0.5 * (uy * px - ux * py)]
+    x1 = jnp.stack([ux, uy, uz, *half_pxu], axis=-1)  # (u, -(u x p)/2)
+    x2 = jnp.stack([o, o, o, udp * ux, udp * uy, udp * uz], axis=-1)
+    # Broadcast coefficients: computed once per element on CPU (see `_coef`).
+    return (
+        (1.0 - d * t_sq)[..., None] * x0
+        + scale[..., None] * x1
+        + (d * scale * scale)[..., None] * x2
+    )
 
 
 def inverse(T: jax.Array) -> jax.Array:
@@ -185,8 +266,10 @@ def inverse(T: jax.Array) -> jax.Array:
         (..., 4, 4) inverses.
     """
     T = _check_mat(T)
-    Rt = jnp.swapaxes(T[..., :3, :3], -1, -2)
-    return _assemble(Rt, -jnp.sum(Rt * T[..., None, :3, 3], axis=-1))
+    E = _entries(T)  # the upper-left 3x3 block
+    Rt = [[E[j][i] for j in range(3)] for i in range(3)]
+    q = _mat_vec(Rt, [T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]])
+    return _stack_transform(Rt, [-qi for qi in q])
 
 
 def compose(T1: jax.Array, T2: jax.Array) -> jax.Array:
@@ -200,11 +283,11 @@ def compose(T1: jax.Array, T2: jax.Array) -> jax.Array:
     """
     T1 = _check_mat(T1, "T1")
     T2 = _check_mat(T2, "T2")
-    R1, p1 = T1[..., :3, :3], T1[..., :3, 3]
-    R2, p2 = T2[..., :3, :3], T2[..., :3, 3]
-    R = jnp.sum(R1[..., :, :, None] * R2[..., None, :, :], axis=-2)
-    p = jnp.sum(R1 * p2[..., None, :], axis=-1) + p1
-    return _assemble(R, p)
+    R1, R2 = _entries(T1), _entries(T2)
+    p1 = [T1[..., i, 3] for i in range(3)]
+    p2 = [T2[..., i, 3] for i in range(3)]
+    p = [r + pi for r, pi in zip(_mat_vec(R1, p2), p1, strict=True)]
+    return _stack_transform(_mat_mul(R1, R2), p)
 
 
 def apply(T: jax.Array, points: jax.Array) -> jax.Array:
@@ -219,7 +302,9 @@ def apply(T: jax.Array, points: jax.Array) -> jax.Array:
     T = _check_mat(T)
     points = as_float(points)
     check_trailing(points, (3,), "points", "3-D points")
-    return jnp.sum(T[..., :3, :3] * points[..., None, :], axis=-1) + T[..., :3, 3]
+    x = [points[..., 0], points[..., 1], points[..., 2]]
+    q = _mat_vec(_entries(T), x)
+    return jnp.stack([q[i] + T[..., i, 3] for i in range(3)], axis=-1)
 
 
 def _blocks(A, B, C, D):
@@ -241,9 +326,17 @@ def adjoint(T: jax.Array) -> jax.Array:
         (..., 6, 6) adjoint matrices, (omega, v) block order.
     """
     T = _check_mat(T)
-    R, p = T[..., :3, :3], T[..., :3, 3]
-    pR = so3.hat(p) @ R
-    return _blocks(R, jnp.zeros_like(R), pR, R)
+    R = _entries(T)  # the upper-left 3x3 block
+    px, py, pz = T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]
+    # rows of [p] R: [p] = [[0, -pz, py], [pz, 0, -px], [-py, px, 0]]
+    pR = [
+        [py * R[2][j] - pz * R[1][j] for j in range(3)],
+        [pz * R[0][j] - px * R[2][j] for j in range(3)],
+        [px * R[1][j] - py * R[0][j] for j in range(3)],
+    ]
+    zero = jnp.zeros_like(px)
+    rows = [[*R[i], zero, zero, zero] for i in range(3)] + [[*pR[i], *R[i]] for i in range(3)]
+    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def ad(xi: jax.Array) -> jax.Array:
