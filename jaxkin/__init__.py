@@ -13,6 +13,8 @@ share names (``so3.exp``, ``se3.exp``).
 """
 
 from jaxkin import robots as robots
+from jaxkin.ik.solve import IKResult as IKResult
+from jaxkin.ik.solve import solve_ik as solve_ik
 from jaxkin.kinematics import constraints as constraints
 from jaxkin.kinematics import manipulability as manipulability
 from jaxkin.kinematics import velocity as velocity

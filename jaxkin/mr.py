@@ -110,11 +110,15 @@ __all__ = [
     # Chapter 5: velocity kinematics
     "JacobianBody",
     "JacobianSpace",
+    # Chapter 6: inverse kinematics
+    "IKinBody",
+    "IKinSpace",
 ]
 
 # MR's thresholds, kept verbatim so the facade answers its yes/no questions as MR does.
 _NEAR_ZERO = 1e-6  # NearZero, and AxisAng6's "no rotation" test
 _TEST_IF_TOL = 1e-3  # TestIfSO3 / TestIfSE3 on DistanceToSO3 / DistanceToSE3
+_IK_MAX_ITERATIONS = 20  # IKinBody / IKinSpace
 
 
 # ================================================================================================
@@ -572,3 +576,92 @@ def JacobianSpace(Slist: ArrayLike, thetalist: ArrayLike) -> jax.Array:
         cols.append(S[:, i] if T is None else _adjoint_apply(T, S[:, i]))
         T = Es[..., i, :, :] if T is None else se3.compose(T, Es[..., i, :, :])
     return _stack_columns(cols, Es.shape[:-3], S.dtype)
+
+
+# ================================================================================================
+# Chapter 6: inverse kinematics
+# ================================================================================================
+
+
+def _newton_raphson(screws, M, T, thetalist0, eomg, ev, body: bool):
+    """MR Algorithm 6.1 (section 6.2.2), batched: every element runs the book's iteration
+    theta <- theta + pinv(J(theta)) V, stopping on its own when |omega| <= eomg and
+    |v| <= ev, or after 20 iterations (the book's cap); converged elements freeze."""
+    name = "Blist" if body else "Slist"
+    S, _ = _chain(screws, thetalist0, name)
+    theta0 = jnp.asarray(thetalist0, S.dtype)
+    T = jnp.asarray(T, S.dtype)
+    if T.shape[-2:] != (4, 4):
+        raise ValueError(f"T: expected shape (..., 4, 4), got {tuple(T.shape)}")
+    batch = jnp.broadcast_shapes(T.shape[:-2], theta0.shape[:-1])
+    theta0 = jnp.broadcast_to(theta0, (*batch, S.shape[1]))
+    T = jnp.broadcast_to(T, (*batch, 4, 4))
+
+    def twist(theta):
+        if body:
+            Tsb = FKinBody(M, S, theta)
+            return se3.log(se3.compose(se3.inverse(Tsb), T))
+        Tsb = FKinSpace(M, S, theta)
+        return jnp.einsum("...ij,...j->...i", se3.adjoint(Tsb),
+                          se3.log(se3.compose(se3.inverse(Tsb), T)))
+
+    def error(V):
+        return ((jnp.linalg.norm(V[..., :3], axis=-1) > eomg)
+                | (jnp.linalg.norm(V[..., 3:], axis=-1) > ev))
+
+    def cond(state):
+        i, _, _, err = state
+        return (i < _IK_MAX_ITERATIONS) & jnp.any(err)
+
+    def step(state):
+        i, theta, V, err = state
+        J = JacobianBody(S, theta) if body else JacobianSpace(S, theta)
+        theta_new = theta + jnp.einsum("...ij,...j->...i", jnp.linalg.pinv(J), V)
+        theta = jnp.where(err[..., None], theta_new, theta)
+        V_new = twist(theta)
+        V = jnp.where(err[..., None], V_new, V)
+        return i + 1, theta, V, err & error(V)
+
+    V0 = twist(theta0)
+    _, theta, _, err = jax.lax.while_loop(cond, step, (0, theta0, V0, error(V0)))
+    return theta, ~err
+
+
+def IKinBody(Blist: ArrayLike, M: ArrayLike, T: ArrayLike, thetalist0: ArrayLike,
+             eomg: float, ev: float) -> tuple[jax.Array, jax.Array]:
+    """Newton-Raphson IK with the body Jacobian (MR section 6.2.2, Algorithm 6.1).
+
+    Iterates theta <- theta + pinv(J_b(theta)) V_b with V_b = log(T_sb(theta)^-1 T) until
+    |omega_b| <= eomg and |v_b| <= ev, at most 20 times, exactly as the modern_robotics
+    package; joint limits are not considered (see `jaxkin.solve_ik` for that).
+
+    Args:
+        Blist: (6, n) body screw axes, one per column.
+        M: (4, 4) home pose of the end effector.
+        T: (..., 4, 4) target poses; leading axes are a batch.
+        thetalist0: (..., n) initial guesses (broadcast against T's batch).
+        eomg, ev: angular and linear error tolerances.
+    Returns:
+        (thetalist (..., n), success (...) bool), as modern_robotics' (thetalist, bool) pair.
+    References:
+        Lynch & Park, Modern Robotics (2017), section 6.2.2, Example 6.1.
+    """
+    return _newton_raphson(Blist, M, T, thetalist0, eomg, ev, body=True)
+
+
+def IKinSpace(Slist: ArrayLike, M: ArrayLike, T: ArrayLike, thetalist0: ArrayLike,
+              eomg: float, ev: float) -> tuple[jax.Array, jax.Array]:
+    """Newton-Raphson IK with the space Jacobian (MR section 6.2.2).
+
+    As `IKinBody` with V_s = Ad_{T_sb} log(T_sb^-1 T) and J_s: the error is the same twist
+    expressed in the space frame, so the iterates equal IKinBody's up to rounding.
+
+    Args:
+        Slist: (6, n) space screw axes, one per column.
+        M, T, thetalist0, eomg, ev: as `IKinBody`.
+    Returns:
+        (thetalist (..., n), success (...) bool).
+    References:
+        Lynch & Park, Modern Robotics (2017), section 6.2.2.
+    """
+    return _newton_raphson(Slist, M, T, thetalist0, eomg, ev, body=False)

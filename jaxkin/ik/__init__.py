@@ -1,0 +1,4 @@
+"""Inverse kinematics: batched numerical solvers, closed-form solvers and implicit gradients."""
+
+from jaxkin.ik.solve import IKResult as IKResult
+from jaxkin.ik.solve import solve_ik as solve_ik

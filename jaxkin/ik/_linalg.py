@@ -1,0 +1,93 @@
+"""Small batched linear algebra for the IK loops, written out component by component.
+
+XLA:CPU runs batched LAPACK calls on (N, 7, 7) systems one matrix at a time; for the small
+systems of IK (k <= 12) an unrolled Cholesky over (N,) component arrays vectorises instead and
+is several times faster. Larger systems use jnp.linalg.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+_UNROLL_MAX = 12
+
+
+def gram(X: jax.Array, rows: bool) -> jax.Array:
+    """X X^T (rows=True) or X^T X for X (N, m, n), as (N, k, k)."""
+    if rows:
+        k = X.shape[-2]
+        cols = [[None] * k for _ in range(k)]
+        for i in range(k):
+            for j in range(i + 1):
+                cols[i][j] = cols[j][i] = jnp.sum(X[:, i, :] * X[:, j, :], axis=-1)
+    else:
+        k = X.shape[-1]
+        m = X.shape[-2]
+        cols = [[None] * k for _ in range(k)]
+        for i in range(k):
+            for j in range(i + 1):
+                s = sum(X[:, r, i] * X[:, r, j] for r in range(m))
+                cols[i][j] = cols[j][i] = s
+    return jnp.stack([jnp.stack(row, axis=-1) for row in cols], axis=-2)
+
+
+def matvec(X: jax.Array, v: jax.Array) -> jax.Array:
+    """X v for X (N, m, n), v (N, n)."""
+    return jnp.stack([sum(X[:, i, j] * v[:, j] for j in range(X.shape[-1]))
+                      for i in range(X.shape[-2])], axis=-1)
+
+
+def rmatvec(X: jax.Array, v: jax.Array) -> jax.Array:
+    """X^T v for X (N, m, n), v (N, m)."""
+    return jnp.stack([sum(X[:, i, j] * v[:, i] for i in range(X.shape[-2]))
+                      for j in range(X.shape[-1])], axis=-1)
+
+
+def spd_solve(A: jax.Array, b: jax.Array) -> jax.Array:
+    """Solve A x = b for symmetric positive definite A (N, k, k), b (N, k).
+
+    The callers add a positive damping to the diagonal, so A is positive definite; pivots are
+    floored at the dtype's tiny value to stay finite if rounding makes one vanish.
+    """
+    k = A.shape[-1]
+    if k > _UNROLL_MAX:
+        c = jnp.linalg.cholesky(A)
+        return jax.scipy.linalg.cho_solve((c, True), b[..., None])[..., 0]
+    tiny = jnp.finfo(A.dtype).tiny
+    L = [[None] * k for _ in range(k)]
+    inv = [None] * k
+    for j in range(k):
+        s = A[:, j, j] - sum(L[j][p] * L[j][p] for p in range(j))
+        d = jnp.sqrt(jnp.maximum(s, tiny))
+        inv[j] = 1.0 / d
+        for i in range(j + 1, k):
+            L[i][j] = (A[:, i, j] - sum(L[i][p] * L[j][p] for p in range(j))) * inv[j]
+    y = [None] * k
+    for i in range(k):
+        y[i] = (b[:, i] - sum(L[i][p] * y[p] for p in range(i))) * inv[i]
+    x = [None] * k
+    for i in reversed(range(k)):
+        x[i] = (y[i] - sum(L[p][i] * x[p] for p in range(i + 1, k))) * inv[i]
+    return jnp.stack(x, axis=-1)
+
+
+def damped_step(J: jax.Array, r: jax.Array, lam: jax.Array) -> jax.Array:
+    """Damped least squares dq = -(J^T J + lam I)^-1 J^T r for J (N, m, n), r (N, m).
+
+    Solved in the smaller of the two spaces: when m < n (redundant) through the identity
+    (J^T J + lam I)^-1 J^T = J^T (J J^T + lam I)^-1, an m x m system.
+    """
+    m, n = J.shape[-2:]
+    if m < n:
+        A = gram(J, rows=True) + lam[:, None, None] * jnp.eye(m, dtype=J.dtype)
+        return -rmatvec(J, spd_solve(A, r))
+    A = gram(J, rows=False) + lam[:, None, None] * jnp.eye(n, dtype=J.dtype)
+    return -spd_solve(A, rmatvec(J, r))
+
+
+def nullspace_apply(J: jax.Array, v: jax.Array, eps) -> jax.Array:
+    """(I - J^+ J) v for J (N, m, n) with m < n, J^+ = J^T (J J^T + eps I)^-1."""
+    m = J.shape[-2]
+    A = gram(J, rows=True) + eps * jnp.eye(m, dtype=J.dtype)
+    return v - rmatvec(J, spd_solve(A, matvec(J, v)))

@@ -1,0 +1,219 @@
+"""Batched Newton-type IK loops: Levenberg-Marquardt (default) and Newton-Raphson (MR 6.2).
+
+Both run as one `lax.while_loop` over the whole flattened batch (targets x restarts), never as
+a vmapped while_loop, and every element carries its own state:
+
+* an element that meets the tolerance is frozen: its q stops changing and its cost no longer
+  enters any decision, so a target's answer never depends on the others in the batch;
+* the loop stops when every element is frozen or after `max_iters` iterations, so the shared
+  iteration count (the slowest element) is the only coupling: a batch costs
+  (iterations of its slowest element) x (batch size) evaluations of FK and the Jacobian;
+* an element that stalls (no convergence within `attempt_iters` iterations of its current
+  seed, or damping at its ceiling) is re-seeded in place from a fresh uniform sample within the
+  limits; the best configuration it has visited is kept.
+
+Every step is followed by the projection onto the joint limits (clip; continuous joints wrap to
+(-pi, pi]), so all iterates, and the result, are within limits. Each iteration costs one FK +
+Jacobian evaluation and one small SPD solve per element.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxkin.ik import _linalg
+from jaxkin.ik import _problem as P
+from jaxkin.kinematics.jacobian import _change_frame, _space_columns
+from jaxkin.lie import se3
+from jaxkin.model.robot import Robot
+
+
+# Damping schedule of Levenberg-Marquardt: initial value, factor on success / on failure.
+LAM0, LAM_DOWN, LAM_UP, LAM_COST = 1e-2, 0.3, 4.0, 2.0
+# Largest null-space step per iteration (rad): keeps the primary task's drift second order.
+NULLSPACE_MAX_STEP = 0.05
+
+
+class _Eval(NamedTuple):
+    r: jax.Array      # (N, L, 6) target-frame residual
+    J: jax.Array      # (N, L, 6, n) its Jacobian (method-specific for Newton-Raphson)
+    step_r: jax.Array  # (N, L, 6) the error the method's step drives to zero
+
+
+class _State(NamedTuple):
+    it: jax.Array
+    key: jax.Array
+    q: jax.Array
+    ev: _Eval
+    cost: jax.Array
+    lam: jax.Array
+    done: jax.Array
+    conv: jax.Array
+    attempt: jax.Array
+    reseeds: jax.Array
+    iters: jax.Array
+    best_q: jax.Array
+    best_cost: jax.Array
+
+
+def _cost(r, w):
+    rw = r * w
+    return 0.5 * jnp.sum(rw * rw, axis=(-1, -2))
+
+
+def _evaluate(robot, q, target, links, method):
+    if method == "lm":
+        r, J = P.residual_and_jacobian(robot, q, target, links)
+        return _Eval(r, J, r)
+    # Newton-Raphson, MR 6.2: body twist V_b = log(T_sb^-1 T_sd) and the body Jacobian J_b.
+    per_link = _space_columns(robot, q, list(links))
+    N = q.shape[0]
+    T = jnp.stack([jnp.broadcast_to(W, (N, 3, 4)) for W, _ in per_link], axis=1)
+    J_s = jnp.stack([J for _, J in per_link], axis=1)
+    J_b = _change_frame(J_s, T, "body")
+    bottom = jnp.broadcast_to(jnp.array([0, 0, 0, 1], q.dtype), (*T.shape[:2], 1, 4))
+    T4 = jnp.concatenate([T, bottom], axis=-2)
+    V_b = se3.log(se3.inverse(T4) @ target)
+    # The step drives V_b to zero: d(-V_b)/dq ~ J_b near the target, so the error is -V_b.
+    return _Eval(P.residual(T, target), J_b, -V_b)
+
+
+def _converged(r, weights, pos_tol, rot_tol):
+    pos, rot = P.errors(r, weights)
+    return jnp.all((pos <= pos_tol) & (rot <= rot_tol), axis=-1)
+
+
+def newton_loop(
+    robot: Robot,
+    target: jax.Array,
+    links: tuple[int, ...],
+    q_init: jax.Array,
+    weights: jax.Array,
+    key: jax.Array,
+    *,
+    method: str,
+    pos_tol: float,
+    rot_tol: float,
+    max_iters: int,
+    attempt_iters: int,
+    nullspace=None,
+    nullspace_gain: float = 5.0,
+    candidates: jax.Array | None = None,
+):
+    """Run LM or NR on a flattened batch: target (N, L, 4, 4), q_init (N, n).
+
+    Re-seeds take `candidates` (N, S, n) in order while they last, then uniform samples.
+
+    Returns (q (N, n), iterations (N,) int32, success flag (N,) before the final check).
+    """
+    dtype = q_init.dtype
+    N, n = q_init.shape
+    L = len(links)
+    lo, hi, wrap = P.limits(robot)
+    w = weights[None]  # (1, L, 6)
+    m = 6 * L
+    w_flat = jnp.broadcast_to(w, (N, L, 6)).reshape(N, m)
+    eps = jnp.finfo(dtype).eps
+    lam_min, lam_max = jnp.asarray(1e-9 if eps < 1e-10 else 1e-6, dtype), jnp.asarray(1e4, dtype)
+    pinv_eps = jnp.asarray(1e-12 if eps < 1e-10 else 1e-7, dtype)
+
+    def evaluate(q):
+        return _evaluate(robot, q, target, links, method)
+
+    def step(state: _State):
+        ev = state.ev
+        Jw = (ev.J * w[..., None]).reshape(N, m, n)
+        rw = (ev.step_r * w).reshape(N, m)
+        # Active set of the bounds: a coordinate on a limit whose descent direction points out
+        # of the box leaves the step, so the others compensate instead of stalling the clip.
+        g = _linalg.rmatvec(Jw, rw)  # gradient of the cost
+        active = ~wrap & (((state.q <= lo) & (g > 0)) | ((state.q >= hi) & (g < 0)))
+        Jw = Jw * (~active)[:, None, :].astype(dtype)
+        if method == "lm":
+            lam = state.lam * (1.0 + LAM_COST * state.cost)  # scale-aware: larger far from target
+            dq = _linalg.damped_step(Jw, rw, lam)
+        else:
+            dq = _linalg.damped_step(Jw, rw, jnp.full((N,), pinv_eps, dtype))
+        if nullspace is not None and m < n:
+            dq_ns = -nullspace_gain * _linalg.nullspace_apply(Jw, nullspace(state.q), pinv_eps)
+            big = jnp.max(jnp.abs(dq_ns), axis=-1, keepdims=True)
+            dq = dq + dq_ns * jnp.minimum(1.0, NULLSPACE_MAX_STEP / jnp.maximum(big, 1e-30))
+        return dq
+
+    # The first iteration only evaluates the seeds (a zero step from a zero Jacobian), so the
+    # FK + Jacobian program is traced once, inside the loop body.
+    ev0 = jax.eval_shape(evaluate, q_init)
+    ev0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), ev0)
+    inf = jnp.full((N,), jnp.inf, dtype)
+    state = _State(
+        it=jnp.zeros((), jnp.int32),
+        key=key,
+        q=q_init,
+        ev=ev0,
+        cost=inf,
+        lam=jnp.full((N,), LAM0, dtype),
+        done=jnp.zeros((N,), bool),
+        conv=jnp.zeros((N,), bool),
+        attempt=jnp.zeros((N,), jnp.int32),
+        reseeds=jnp.zeros((N,), jnp.int32),
+        iters=jnp.zeros((N,), jnp.int32),
+        best_q=q_init,
+        best_cost=inf,
+    )
+
+    def cond(s: _State):
+        return (s.it < max_iters) & ~jnp.all(s.done)
+
+    def body(s: _State):
+        key, sub = jax.random.split(s.key)
+        reseed = ~s.done & ~s.conv & ((s.attempt >= attempt_iters) | (s.lam >= lam_max))
+        dq = step(s)
+        q_step = P.project(s.q + dq, lo, hi, wrap)
+        q_rand = P.sample(sub, (N,), lo, hi, dtype)
+        if candidates is not None:
+            S = candidates.shape[1]
+            pick = jnp.take_along_axis(
+                candidates, jnp.minimum(s.reseeds, S - 1)[:, None, None], axis=1)[:, 0]
+            q_rand = jnp.where((s.reseeds < S)[:, None], pick, q_rand)
+        first = s.it == 0
+        q_cand = jnp.where(first, s.q, jnp.where(reseed[:, None], q_rand, q_step))
+        ev = evaluate(q_cand)
+        cost = _cost(ev.r, w)
+        conv = _converged(ev.r, weights, pos_tol, rot_tol)
+        if method == "lm":
+            better = (cost < s.cost) | conv
+            if nullspace is not None:  # null-space steps leave the tolerance to second order;
+                better = better | s.conv  # the next step's primary part corrects it
+        else:
+            better = jnp.ones((N,), bool)
+        accept = (better | reseed | first) & ~s.done
+        sel = accept[:, None]
+        q = jnp.where(sel, q_cand, s.q)
+        ev = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(accept.reshape((N,) + (1,) * (a.ndim - 1)), a, b), ev, s.ev)
+        cost_now = jnp.where(accept, cost, s.cost)
+        lam = jnp.where(reseed | first, LAM0,
+                        jnp.where(better, s.lam * LAM_DOWN, s.lam * LAM_UP))
+        lam = jnp.clip(lam, lam_min, lam_max).astype(dtype)
+        conv_now = jnp.where(accept, conv, s.conv)
+        if nullspace is None:
+            done = s.done | conv_now
+        else:  # keep moving in the null space until the secondary step is small
+            small = jnp.max(jnp.abs(q - s.q), axis=-1) < 10 * pos_tol
+            done = s.done | (conv_now & small & (s.attempt > 0))
+        score = jnp.where(conv_now, -1.0, cost_now).astype(dtype)
+        improve = (score < s.best_cost) | conv_now
+        best_q = jnp.where(improve[:, None], q, s.best_q)
+        best_cost = jnp.where(improve, score, s.best_cost)
+        attempt = jnp.where(reseed, 0, s.attempt + 1)
+        reseeds = s.reseeds + reseed.astype(jnp.int32)
+        iters = jnp.where(s.done | first, s.iters, s.iters + 1)
+        return _State(s.it + 1, key, q, ev, cost_now, lam, done, conv_now, attempt, reseeds,
+                      iters, best_q,
+                      best_cost)
+
+    out = jax.lax.while_loop(cond, body, state)
+    return out.best_q, out.iters

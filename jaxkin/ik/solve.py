@@ -1,0 +1,288 @@
+"""`solve_ik`: batched numerical inverse kinematics with restarts, limits and gradients.
+
+    result = jaxkin.solve_ik(robot, T_world_target, "ee", key=jax.random.PRNGKey(0))
+
+Targets have any leading batch axes. Each target gets `restarts` seeds solved side by side in
+the same batch (the first is `q0` when given, the rest uniform within the limits); the best
+seed is kept (a converged one first, then the lowest cost). See `jaxkin.ik.numerical` for how
+the batch shares one loop, how converged elements freeze and how stalled ones re-seed.
+
+The returned `q` carries gradients with respect to the target and the robot's parameters by
+implicit differentiation at the solution (`jaxkin.ik.implicit`), not through the iterations.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxkin.ik import _problem as P
+from jaxkin.ik import gradient as _gradient
+from jaxkin.ik import implicit as _implicit
+from jaxkin.ik import numerical as _numerical
+from jaxkin.model.robot import Robot
+
+__all__ = ["IKResult", "solve_ik"]
+
+METHODS = ("lm", "newton", "gradient")
+
+
+class IKResult(NamedTuple):
+    """Result of `solve_ik` (a pytree).
+
+    Attributes:
+        q: (..., num_joints) solution, always within the joint limits (continuous joints
+            wrapped to (-pi, pi]); the best configuration found where not successful.
+        success: (...) bool, every target link within `pos_tol` and `rot_tol` (over the axes
+            with non-zero weight).
+        position_error: (...) metres, or (..., L) for a list of links: |p - p_target| over the
+            weighted axes, measured by FK of the returned q.
+        rotation_error: (...) or (..., L) radians: the angle of R_target^T R over the weighted
+            axes.
+        iterations: (...) int32, loop iterations the kept seed took (including re-seeds).
+    """
+
+    q: jax.Array
+    success: jax.Array
+    position_error: jax.Array
+    rotation_error: jax.Array
+    iterations: jax.Array
+
+
+def _centering(robot: Robot):
+    lo, hi, wrap = P.limits(robot)
+    finite = jnp.isfinite(lo) & jnp.isfinite(hi) & ~wrap
+    mid = jnp.where(finite, 0.5 * (lo + hi), 0.0)
+    span2 = jnp.where(finite, (hi - lo) ** 2, 1.0)
+
+    def grad(q):  # gradient of 0.5 * sum(((q - mid) / span)^2)
+        return jnp.where(finite, (q - mid) / span2, 0.0)
+
+    return grad
+
+
+def _secondary(nullspace, robot: Robot, links):
+    """Gradient (N, n) -> (N, n) of the secondary cost to minimise in the null space."""
+    if nullspace is None:
+        return None
+    if nullspace == "centering":
+        return _centering(robot)
+    if nullspace == "manipulability":
+        from jaxkin.kinematics.jacobian import jacobian
+        from jaxkin.kinematics.manipulability import yoshikawa
+
+        def neg_log_manip(q1):
+            J = jacobian(robot, q1, links[0], "world_aligned")
+            return -jnp.log(yoshikawa(J) + jnp.finfo(q1.dtype).eps)
+
+        return jax.vmap(jax.grad(neg_log_manip))
+    if callable(nullspace):
+        return jax.vmap(jax.grad(lambda q1: nullspace(robot, q1)))
+    raise ValueError(f"nullspace: expected None, 'centering', 'manipulability' or a callable "
+                     f"cost(robot, q), got {nullspace!r}")
+
+
+# Length (m) that weighs one radian of rotation error against position when seeds are
+# matched to targets: distance^2 = |p - p_i|^2 + SEED_RHO^2 |R - R_i|_F^2.
+SEED_RHO = 0.1
+# Re-seed candidates kept per seed, beyond which re-seeds are uniform samples.
+SEED_SPARES = 4
+
+
+def _pose_features(T: jax.Array, weights: jax.Array) -> jax.Array:
+    """(..., L, 3, 4) poses -> (..., 12 L) features whose squared distance is the seed metric.
+
+    Each link's position and rotation parts are scaled by the mean of their weights, so that
+    position-only targets are matched on position only.
+    """
+    w_rot = jnp.mean(weights[:, :3], axis=-1)[:, None]
+    w_pos = jnp.mean(weights[:, 3:], axis=-1)[:, None]
+    R = T[..., :3, :3].reshape(*T.shape[:-2], 9) * (SEED_RHO * w_rot)
+    feats = jnp.concatenate([T[..., :3, 3] * w_pos, R], axis=-1)
+    return feats.reshape(*T.shape[:-3], -1)
+
+
+def _nearest_seeds(robot, target, weights, links, key, restarts, pool, lo, hi):
+    """Seeds from a pool of `pool` uniform samples, nearest first in pose space.
+
+    The pool is sampled within the limits from `key`, its link poses computed by FK, and each
+    target takes the restarts * (1 + SEED_SPARES) pool configurations whose poses are closest
+    to it (one GEMM of feature vectors and a top-k). Returns seeds (B, restarts, n) and re-seed
+    candidates (B * restarts, SEED_SPARES, n).
+    """
+    B = target.shape[0]
+    dtype = target.dtype
+    qs = P.sample(key, (pool,), lo, hi, dtype)
+    f_pool = _pose_features(P.poses(robot, qs, links), weights)  # (K, F)
+    f_t = _pose_features(target[..., :3, :], weights)           # (B, F)
+    d = (jnp.sum(f_pool * f_pool, axis=-1)[None, :] - 2.0 * f_t @ f_pool.T)  # |f_t|^2 omitted
+    k = min(pool, restarts * (1 + SEED_SPARES))
+    _, idx = jax.lax.top_k(-d, k)                                 # (B, k)
+    cand = qs[idx]                                                # (B, k, n)
+    if k < restarts * (1 + SEED_SPARES):
+        reps = -(-restarts * (1 + SEED_SPARES) // k)
+        cand = jnp.tile(cand, (1, reps, 1))[:, :restarts * (1 + SEED_SPARES)]
+    seeds = cand[:, :restarts]
+    spares = cand[:, restarts:].reshape(B, SEED_SPARES, restarts, -1)
+    spares = jnp.swapaxes(spares, 1, 2).reshape(B * restarts, SEED_SPARES, -1)
+    return seeds, spares
+
+
+@functools.partial(
+    jax.jit,
+    static_argnames=("links", "method", "restarts", "pos_tol", "rot_tol", "max_iters",
+                     "attempt_iters", "nullspace", "nullspace_gain", "cost", "optimizer",
+                     "has_q0", "seed_pool"),
+)
+def _solve(robot, target, weights, q0, key, *, links, method, restarts, pos_tol, rot_tol,
+           max_iters, attempt_iters, nullspace, nullspace_gain, cost, optimizer, has_q0,
+           seed_pool):
+    B, L = target.shape[:2]
+    n = robot.num_joints
+    dtype = target.dtype
+    lo, hi, wrap = P.limits(robot)
+    rg = jax.lax.stop_gradient
+    k_seed, k_loop = jax.random.split(key)
+    candidates = None
+    if seed_pool > 0:
+        seeds, candidates = _nearest_seeds(rg(robot), rg(target), weights, links, k_seed, restarts,
+                                           seed_pool, lo, hi)
+    else:
+        seeds = P.sample(k_seed, (B, restarts), lo, hi, dtype)
+    if has_q0:
+        seeds = seeds.at[:, 0].set(P.project(q0, lo, hi, wrap))
+    q_init = seeds.reshape(B * restarts, n)
+    tgt = jnp.repeat(target, restarts, axis=0)
+    if method == "gradient":
+        q_sol, iters = _gradient.gradient_loop(
+            rg(robot), rg(tgt), links, q_init, weights, cost=cost, optimizer=optimizer,
+            pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters)
+    else:
+        q_sol, iters = _numerical.newton_loop(
+            rg(robot), rg(tgt), links, q_init, weights, k_loop, method=method,
+            pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=attempt_iters,
+            nullspace=_secondary(nullspace, rg(robot), links), nullspace_gain=nullspace_gain,
+            candidates=candidates)
+    r = P.residual(P.poses(rg(robot), q_sol, links), rg(tgt))
+    pos, rot = P.errors(r, weights[None])
+    inside = jnp.all((q_sol >= lo) & (q_sol <= hi), axis=-1)
+    ok = jnp.all((pos <= pos_tol) & (rot <= rot_tol), axis=-1) & inside
+    c = 0.5 * jnp.sum((r * weights) ** 2, axis=(-1, -2))
+    score = (~ok).astype(dtype) + c / (1.0 + c)
+    best = jnp.argmin(score.reshape(B, restarts), axis=-1)
+
+    def pick(x):
+        x = x.reshape(B, restarts, *x.shape[1:])
+        return jnp.take_along_axis(x, best.reshape((B, 1) + (1,) * (x.ndim - 2)), axis=1)[:, 0]
+
+    q_best = pick(q_sol)
+    q_best = _implicit.attach(links, robot, target, weights, rg(q_best))
+    return q_best, pick(ok), pick(pos), pick(rot), pick(iters)
+
+
+def solve_ik(
+    robot: Robot,
+    target,
+    link,
+    *,
+    key: jax.Array | None = None,
+    q0=None,
+    restarts: int = 2,
+    method: str = "lm",
+    pos_tol: float = 1e-6,
+    rot_tol: float = 1e-5,
+    max_iters: int | None = None,
+    attempt_iters: int | None = None,
+    weights=None,
+    nullspace: str | Callable | None = None,
+    nullspace_gain: float = 5.0,
+    cost: Callable | None = None,
+    optimizer=None,
+    seed_pool: int = 2048,
+) -> IKResult:
+    """Inverse kinematics for one or several links, batched over any leading axes of target.
+
+    Args:
+        robot: the robot.
+        target: (..., 4, 4) target pose T_world_link for a single `link`, or (..., L, 4, 4)
+            for a list of L links. Must be rigid transforms (checked when concrete; a
+            ValueError names the first bad one).
+        link: a link name/index, or a list of them (several links with their own targets,
+            e.g. both hands of a humanoid).
+        key: PRNG key for the random seeds and re-seeds (default PRNGKey(0)).
+        q0: (..., num_joints) or (num_joints,) initial guess, used as the first seed.
+        restarts: seeds per target solved side by side; the best is kept.
+        method: "lm" (Levenberg-Marquardt with adaptive damping; default and fastest),
+            "newton" (MR 6.2: body twist error and the Jacobian pseudo-inverse) or
+            "gradient" (an optax optimiser on the weighted pose error plus `cost`).
+        pos_tol, rot_tol: success thresholds in metres and radians (per link).
+        max_iters: iteration cap of the batch loop (default 100 for lm/newton, 1000 for
+            gradient).
+        attempt_iters: iterations one seed may take before it is re-seeded in place
+            (default 15; pass max_iters to disable re-seeding).
+        weights: (6,) or (L, 6) non-negative weights [rot x, y, z, pos x, y, z] on the
+            residual in each target's frame: [0,0,0,1,1,1] is position-only IK,
+            [1,1,1,0,0,0] orientation-only, [1,1,0,1,1,1] leaves rotation about the target's
+            z axis free. Zero-weight axes are ignored by the success test too.
+        nullspace: secondary objective for redundant arms, minimised in the null space of the
+            task Jacobian so the primary task is not disturbed: "centering" (distance from the
+            middle of the limits), "manipulability" (maximises Yoshikawa's measure of the
+            first link) or a callable cost(robot, q) on one configuration. Elements then
+            keep iterating after they reach the tolerance until the null-space step is small.
+        nullspace_gain: step size on the secondary gradient (null-space steps are capped at
+            0.05 rad per coordinate and iteration).
+        cost: method="gradient" only: a callable cost(robot, q) -> scalar on one
+            configuration, added to the pose error.
+        optimizer: method="gradient" only: an optax GradientTransformation (default Adam with
+            a decaying step).
+        seed_pool: size of the pool of uniform samples (drawn from `key`) whose FK poses are
+            matched to each target to choose its seeds and re-seeds, nearest first; 0 seeds
+            with plain uniform samples.
+    Returns:
+        IKResult; see its docstring. Never NaN; unreachable and singular targets return
+        success False with the best residual found.
+    Raises:
+        ValueError: bad target shape, not a rigid transform, bad weights or options;
+        KeyError: unknown link (with the closest names).
+    """
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
+    if (cost is not None or optimizer is not None) and method != "gradient":
+        raise ValueError("cost= and optimizer= apply to method='gradient' only")
+    if int(restarts) < 1:
+        raise ValueError(f"restarts: expected >= 1, got {restarts}")
+    robot_c, links, single, tgt, w, q0b, batch = P.prepare(robot, target, link, weights, q0)
+    if max_iters is None:
+        max_iters = 1000 if method == "gradient" else 100
+    if attempt_iters is None:
+        attempt_iters = 15
+    if key is None:
+        key = jax.random.PRNGKey(0)
+    if isinstance(nullspace, str) or nullspace is None:
+        pass
+    elif not callable(nullspace):
+        raise ValueError(f"nullspace: expected None, 'centering', 'manipulability' or a "
+                         f"callable, got {nullspace!r}")
+    if isinstance(nullspace, str) and nullspace not in ("centering", "manipulability"):
+        raise ValueError(f"nullspace: expected 'centering' or 'manipulability', got "
+                         f"{nullspace!r}")
+    has_q0 = q0b is not None
+    q0_arg = q0b if has_q0 else jnp.zeros((tgt.shape[0], robot.num_joints), tgt.dtype)
+    q, ok, pos, rot, iters = _solve(
+        robot_c, tgt, w, q0_arg, key, links=links, method=method, restarts=int(restarts),
+        pos_tol=float(pos_tol), rot_tol=float(rot_tol), max_iters=int(max_iters),
+        attempt_iters=int(attempt_iters), nullspace=nullspace,
+        nullspace_gain=float(nullspace_gain), cost=cost, optimizer=optimizer, has_q0=has_q0,
+        seed_pool=int(seed_pool))
+    shape_l = batch if single else (*batch, len(links))
+    return IKResult(
+        q=q.reshape(*batch, robot.num_joints),
+        success=ok.reshape(batch),
+        position_error=pos.reshape(shape_l),
+        rotation_error=rot.reshape(shape_l),
+        iterations=iters.reshape(batch),
+    )
