@@ -14,34 +14,24 @@ _UNROLL_MAX = 12
 
 
 def gram(X: jax.Array, rows: bool) -> jax.Array:
-    """X X^T (rows=True) or X^T X for X (N, m, n), as (N, k, k)."""
+    """X X^T (rows=True) or X^T X for X (N, m, n), as (N, k, k).
+
+    Written as a broadcast product reduced over the shared axis: on XLA:CPU this is about
+    twice as fast as component-wise sums and six times faster than a batched dot.
+    """
     if rows:
-        k = X.shape[-2]
-        cols = [[None] * k for _ in range(k)]
-        for i in range(k):
-            for j in range(i + 1):
-                cols[i][j] = cols[j][i] = jnp.sum(X[:, i, :] * X[:, j, :], axis=-1)
-    else:
-        k = X.shape[-1]
-        m = X.shape[-2]
-        cols = [[None] * k for _ in range(k)]
-        for i in range(k):
-            for j in range(i + 1):
-                s = sum(X[:, r, i] * X[:, r, j] for r in range(m))
-                cols[i][j] = cols[j][i] = s
-    return jnp.stack([jnp.stack(row, axis=-1) for row in cols], axis=-2)
+        return jnp.sum(X[:, :, None, :] * X[:, None, :, :], axis=-1)
+    return jnp.sum(X[:, :, :, None] * X[:, :, None, :], axis=1)
 
 
 def matvec(X: jax.Array, v: jax.Array) -> jax.Array:
     """X v for X (N, m, n), v (N, n)."""
-    return jnp.stack([sum(X[:, i, j] * v[:, j] for j in range(X.shape[-1]))
-                      for i in range(X.shape[-2])], axis=-1)
+    return jnp.sum(X * v[:, None, :], axis=-1)
 
 
 def rmatvec(X: jax.Array, v: jax.Array) -> jax.Array:
     """X^T v for X (N, m, n), v (N, m)."""
-    return jnp.stack([sum(X[:, i, j] * v[:, i] for i in range(X.shape[-2]))
-                      for j in range(X.shape[-1])], axis=-1)
+    return jnp.sum(X * v[:, :, None], axis=1)
 
 
 def spd_solve(A: jax.Array, b: jax.Array) -> jax.Array:
@@ -75,11 +65,11 @@ def spd_solve(A: jax.Array, b: jax.Array) -> jax.Array:
 def damped_step(J: jax.Array, r: jax.Array, lam: jax.Array) -> jax.Array:
     """Damped least squares dq = -(J^T J + lam I)^-1 J^T r for J (N, m, n), r (N, m).
 
-    Solved in the smaller of the two spaces: when m < n (redundant) through the identity
+    Solved in the smaller of the two spaces: when m <= n through the identity
     (J^T J + lam I)^-1 J^T = J^T (J J^T + lam I)^-1, an m x m system.
     """
     m, n = J.shape[-2:]
-    if m < n:
+    if m <= n:
         A = gram(J, rows=True) + lam[:, None, None] * jnp.eye(m, dtype=J.dtype)
         return -rmatvec(J, spd_solve(A, r))
     A = gram(J, rows=False) + lam[:, None, None] * jnp.eye(n, dtype=J.dtype)

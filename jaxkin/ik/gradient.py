@@ -25,34 +25,49 @@ __all__ = ["default_optimizer", "gradient_loop"]
 
 
 def default_optimizer(max_iters: int) -> optax.GradientTransformation:
-    """Adam with a step decaying from 0.05 to 5e-5 rad over `max_iters` iterations."""
-    return optax.adam(optax.exponential_decay(5e-2, max_iters, 1e-3, end_value=5e-5))
+    """L-BFGS with optax's zoom line search: curvature-aware, so it reaches pose tolerances
+    on the ill-conditioned pose residual where Adam stalls at millimetres."""
+    del max_iters
+    return optax.lbfgs()
+
+
+def _needs_value(opt) -> bool:
+    """optax optimisers with a line search take value, grad and value_fn in update."""
+    return isinstance(opt, optax.GradientTransformationExtraArgs)
 
 
 def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos_tol, rot_tol,
                   max_iters):
     """Run the optax loop on a flattened batch: target (N, L, 4, 4), q_init (N, n)."""
     N, n = q_init.shape
-    dtype = q_init.dtype
     lo, hi, wrap = P.limits(robot)
     opt = optimizer if optimizer is not None else default_optimizer(max_iters)
     w = weights[None]
-    user = None if cost is None else jax.vmap(lambda q1: cost(robot, q1))
+    extra = _needs_value(opt)
 
-    def objective(q):  # sum over the batch of independent per-element objectives
-        r = P.residual(P.poses(robot, q, links), target) * w
+    def objective(q1, tgt1):  # one element: q1 (n,), tgt1 (L, 4, 4)
+        r = P.residual(P.poses(robot, q1[None], links), tgt1[None])[0] * weights
         total = 0.5 * jnp.sum(r * r)
-        if user is not None:
-            total = total + jnp.sum(user(q))
-        return total, r
+        if cost is not None:
+            total = total + cost(robot, q1)
+        return total
 
-    grad = jax.grad(objective, has_aux=True)
-    state0 = jax.vmap(opt.init)(q_init)
+    value_and_grad = jax.vmap(jax.value_and_grad(objective))
+
+    def update(g, st, q1, tgt1, v):
+        if extra:
+            return opt.update(g, st, q1, value=v, grad=g,
+                              value_fn=lambda x: objective(x, tgt1))
+        return opt.update(g, st, q1)
+
+    update = jax.vmap(_standard_promotion(update))
+    state0 = jax.vmap(_standard_promotion(opt.init))(q_init)
     box_lo = jnp.where(wrap, -jnp.inf, lo)
     box_hi = jnp.where(wrap, jnp.inf, hi)
 
-    def converged(r):
-        pos, rot = P.errors(r / jnp.where(w > 0, w, 1), weights[None])
+    def converged(q):
+        r = P.residual(P.poses(robot, q, links), target)
+        pos, rot = P.errors(r, weights[None])
         return jnp.all((pos <= pos_tol) & (rot <= rot_tol), axis=-1)
 
     def cond(s):
@@ -61,14 +76,14 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
 
     def body(s):
         it, q, st, done, iters = s
-        g, r = grad(q)
+        v, g = value_and_grad(q, target)
         g = jnp.nan_to_num(g)
-        updates, st_new = jax.vmap(opt.update)(g, st, q)
+        updates, st_new = update(g, st, q, target, v)
         q_new = optax.projections.projection_box(optax.apply_updates(q, updates), box_lo,
                                                  box_hi)
         q_new = P.project(q_new, lo, hi, wrap)
         small = jnp.max(jnp.abs(q_new - q), axis=-1) < pos_tol
-        stop = converged(r) & (small | (user is None))
+        stop = converged(q) & (small | (cost is None))
         frozen = done | stop
         q = jnp.where(frozen[:, None], q, q_new)
         st = jax.tree_util.tree_map(
@@ -80,3 +95,12 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
             jnp.zeros((N,), bool), jnp.zeros((N,), jnp.int32))
     _, q, _, _, iters = jax.lax.while_loop(cond, body, init)
     return q, iters
+
+
+def _standard_promotion(fn):
+    """optax mixes Python floats with int32 step counts, which jax's strict dtype promotion
+    rejects; run its calls under the standard rule whatever the caller's setting."""
+    def wrapped(*args, **kwargs):
+        with jax.numpy_dtype_promotion("standard"):
+            return fn(*args, **kwargs)
+    return wrapped

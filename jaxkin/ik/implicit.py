@@ -8,8 +8,7 @@ solution),
     (J^T W^2 J) dq = -J^T W^2 (dr/dx) dx,
 
 so dq/dx needs one linear solve with the Gauss-Newton matrix, not a backward pass through the
-iterations. A small damping (relative to the largest eigenvalue scale of J^T W^2 J) keeps the
-solve finite for redundant arms (it picks the minimum-norm tangent) and near singularities.
+iterations. A small damping (1e3 eps times the mean squared entry of W J) keeps the solve finite for redundant arms (it picks the minimum-norm tangent) and near singularities.
 Coordinates resting on a joint limit are held there: their tangent is zero and their columns
 leave J (the active set of the bound constraints).
 
@@ -57,7 +56,7 @@ def _attach_jvp(links, primals, tangents):
     active = ~wrap & ((q_star <= lo + margin) | (q_star >= hi - margin))
     J = J * (~active)[:, None, :].astype(dtype)
     scale = jnp.sum(J * J, axis=(-1, -2)) / n
-    lam = (jnp.sqrt(jnp.finfo(dtype).eps) * scale + jnp.finfo(dtype).tiny).astype(dtype)
+    lam = (1e3 * jnp.finfo(dtype).eps * scale + jnp.finfo(dtype).tiny).astype(dtype)
     dq = _linalg.damped_step(J, dr, lam)  # -(J^T J + lam I)^-1 J^T dr
     dq = dq * (~active).astype(dtype)
     return q_star, dq

@@ -57,6 +57,7 @@ class _State(NamedTuple):
     iters: jax.Array
     best_q: jax.Array
     best_cost: jax.Array
+    best_r: jax.Array
 
 
 def _cost(r, w):
@@ -99,7 +100,7 @@ def newton_loop(
     rot_tol: float,
     max_iters: int,
     attempt_iters: int,
-    nullspace=None,
+    nullspace=None,  # (value, gradient) of a secondary cost on (N, n) batches
     nullspace_gain: float = 5.0,
     candidates: jax.Array | None = None,
 ):
@@ -107,7 +108,7 @@ def newton_loop(
 
     Re-seeds take `candidates` (N, S, n) in order while they last, then uniform samples.
 
-    Returns (q (N, n), iterations (N,) int32, success flag (N,) before the final check).
+    Returns q (N, n), iterations (N,) int32 and the residual (N, L, 6) at q.
     """
     dtype = q_init.dtype
     N, n = q_init.shape
@@ -138,10 +139,15 @@ def newton_loop(
         else:
             dq = _linalg.damped_step(Jw, rw, jnp.full((N,), pinv_eps, dtype))
         if nullspace is not None and m < n:
-            dq_ns = -nullspace_gain * _linalg.nullspace_apply(Jw, nullspace(state.q), pinv_eps)
+            # Null-space steps only from configurations that meet the task; the next step is
+            # then a plain one that removes their second-order drift from the task.
+            grad_h = nullspace[1](state.q)
+            dq_ns = -nullspace_gain * _linalg.nullspace_apply(Jw, grad_h, pinv_eps)
             big = jnp.max(jnp.abs(dq_ns), axis=-1, keepdims=True)
-            dq = dq + dq_ns * jnp.minimum(1.0, NULLSPACE_MAX_STEP / jnp.maximum(big, 1e-30))
-        return dq
+            dq_ns = dq_ns * jnp.minimum(1.0, NULLSPACE_MAX_STEP / jnp.maximum(big, 1e-30))
+            dq = dq + jnp.where(state.conv[:, None], dq_ns, 0.0)
+            return dq, jnp.where(state.conv, jnp.max(jnp.abs(dq_ns), axis=-1), jnp.inf)
+        return dq, None
 
     # The first iteration only evaluates the seeds (a zero step from a zero Jacobian), so the
     # FK + Jacobian program is traced once, inside the loop body.
@@ -162,6 +168,7 @@ def newton_loop(
         iters=jnp.zeros((N,), jnp.int32),
         best_q=q_init,
         best_cost=inf,
+        best_r=ev0.r,
     )
 
     def cond(s: _State):
@@ -170,7 +177,7 @@ def newton_loop(
     def body(s: _State):
         key, sub = jax.random.split(s.key)
         reseed = ~s.done & ~s.conv & ((s.attempt >= attempt_iters) | (s.lam >= lam_max))
-        dq = step(s)
+        dq, ns_step = step(s)
         q_step = P.project(s.q + dq, lo, hi, wrap)
         q_rand = P.sample(sub, (N,), lo, hi, dtype)
         if candidates is not None:
@@ -199,21 +206,25 @@ def newton_loop(
                         jnp.where(better, s.lam * LAM_DOWN, s.lam * LAM_UP))
         lam = jnp.clip(lam, lam_min, lam_max).astype(dtype)
         conv_now = jnp.where(accept, conv, s.conv)
-        if nullspace is None:
+        if ns_step is None:  # no secondary objective, or no null space to move in
             done = s.done | conv_now
         else:  # keep moving in the null space until the secondary step is small
-            small = jnp.max(jnp.abs(q - s.q), axis=-1) < 10 * pos_tol
-            done = s.done | (conv_now & small & (s.attempt > 0))
-        score = jnp.where(conv_now, -1.0, cost_now).astype(dtype)
-        improve = (score < s.best_cost) | conv_now
+            done = s.done | (conv_now & (ns_step < 10 * pos_tol))
+        if nullspace is None:
+            score = jnp.where(conv_now, -1.0, cost_now).astype(dtype)
+            improve = (score < s.best_cost) | conv_now
+        else:  # among configurations that meet the task, keep the lowest secondary cost
+            h = nullspace[0](q)
+            score = jnp.where(conv_now, -2.0 + jax.nn.sigmoid(h), cost_now).astype(dtype)
+            improve = score < s.best_cost
         best_q = jnp.where(improve[:, None], q, s.best_q)
         best_cost = jnp.where(improve, score, s.best_cost)
+        best_r = jnp.where(improve[:, None, None], ev.r, s.best_r)
         attempt = jnp.where(reseed, 0, s.attempt + 1)
         reseeds = s.reseeds + reseed.astype(jnp.int32)
         iters = jnp.where(s.done | first, s.iters, s.iters + 1)
         return _State(s.it + 1, key, q, ev, cost_now, lam, done, conv_now, attempt, reseeds,
-                      iters, best_q,
-                      best_cost)
+                      iters, best_q, best_cost, best_r)
 
     out = jax.lax.while_loop(cond, body, state)
-    return out.best_q, out.iters
+    return out.best_q, out.iters, out.best_r

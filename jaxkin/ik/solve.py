@@ -57,33 +57,34 @@ def _centering(robot: Robot):
     lo, hi, wrap = P.limits(robot)
     finite = jnp.isfinite(lo) & jnp.isfinite(hi) & ~wrap
     mid = jnp.where(finite, 0.5 * (lo + hi), 0.0)
-    span2 = jnp.where(finite, (hi - lo) ** 2, 1.0)
+    span = jnp.where(finite, hi - lo, 1.0)
 
-    def grad(q):  # gradient of 0.5 * sum(((q - mid) / span)^2)
-        return jnp.where(finite, (q - mid) / span2, 0.0)
+    def h(q1):  # 0.5 * sum(((q - mid) / span)^2) over the bounded coordinates
+        return 0.5 * jnp.sum(jnp.where(finite, ((q1 - mid) / span) ** 2, 0.0))
 
-    return grad
+    return h
 
 
 def _secondary(nullspace, robot: Robot, links):
-    """Gradient (N, n) -> (N, n) of the secondary cost to minimise in the null space."""
+    """(value, gradient) of the secondary cost on batches (N, n), or None."""
     if nullspace is None:
         return None
     if nullspace == "centering":
-        return _centering(robot)
-    if nullspace == "manipulability":
+        h = _centering(robot)
+    elif nullspace == "manipulability":
         from jaxkin.kinematics.jacobian import jacobian
         from jaxkin.kinematics.manipulability import yoshikawa
 
-        def neg_log_manip(q1):
+        def h(q1):
             J = jacobian(robot, q1, links[0], "world_aligned")
             return -jnp.log(yoshikawa(J) + jnp.finfo(q1.dtype).eps)
-
-        return jax.vmap(jax.grad(neg_log_manip))
-    if callable(nullspace):
-        return jax.vmap(jax.grad(lambda q1: nullspace(robot, q1)))
-    raise ValueError(f"nullspace: expected None, 'centering', 'manipulability' or a callable "
-                     f"cost(robot, q), got {nullspace!r}")
+    elif callable(nullspace):
+        def h(q1):
+            return nullspace(robot, q1)
+    else:
+        raise ValueError(f"nullspace: expected None, 'centering', 'manipulability' or a "
+                         f"callable cost(robot, q), got {nullspace!r}")
+    return jax.vmap(h), jax.vmap(jax.grad(h))
 
 
 # Length (m) that weighs one radian of rotation error against position when seeds are
@@ -106,26 +107,31 @@ def _pose_features(T: jax.Array, weights: jax.Array) -> jax.Array:
     return feats.reshape(*T.shape[:-3], -1)
 
 
-def _nearest_seeds(robot, target, weights, links, key, restarts, pool, lo, hi):
-    """Seeds from a pool of `pool` uniform samples, nearest first in pose space.
+@functools.partial(jax.jit, static_argnames=("links", "pool"))
+def _seed_pool(robot, weights, key, *, links, pool):
+    """`pool` uniform samples within the limits and their pose features (FK of the links)."""
+    lo, hi, _ = P.limits(robot)
+    qs = P.sample(key, (pool,), lo, hi, robot.dtype)
+    return qs, _pose_features(P.poses(robot, qs, links), weights)
 
-    The pool is sampled within the limits from `key`, its link poses computed by FK, and each
-    target takes the restarts * (1 + SEED_SPARES) pool configurations whose poses are closest
-    to it (one GEMM of feature vectors and a top-k). Returns seeds (B, restarts, n) and re-seed
-    candidates (B * restarts, SEED_SPARES, n).
+
+def _nearest_seeds(qs, f_pool, target, weights, restarts):
+    """Seeds from a pool of uniform samples, nearest first in pose space.
+
+    Each target takes the restarts * (1 + SEED_SPARES) pool configurations whose poses are
+    closest to it (one GEMM of feature vectors and a top-k). Returns seeds (B, restarts, n)
+    and re-seed candidates (B * restarts, SEED_SPARES, n).
     """
     B = target.shape[0]
-    dtype = target.dtype
-    qs = P.sample(key, (pool,), lo, hi, dtype)
-    f_pool = _pose_features(P.poses(robot, qs, links), weights)  # (K, F)
+    pool = qs.shape[0]
     f_t = _pose_features(target[..., :3, :], weights)           # (B, F)
     d = (jnp.sum(f_pool * f_pool, axis=-1)[None, :] - 2.0 * f_t @ f_pool.T)  # |f_t|^2 omitted
-    k = min(pool, restarts * (1 + SEED_SPARES))
+    want = restarts * (1 + SEED_SPARES)
+    k = min(pool, want)
     _, idx = jax.lax.top_k(-d, k)                                 # (B, k)
     cand = qs[idx]                                                # (B, k, n)
-    if k < restarts * (1 + SEED_SPARES):
-        reps = -(-restarts * (1 + SEED_SPARES) // k)
-        cand = jnp.tile(cand, (1, reps, 1))[:, :restarts * (1 + SEED_SPARES)]
+    if k < want:
+        cand = jnp.tile(cand, (1, -(-want // k), 1))[:, :want]
     seeds = cand[:, :restarts]
     spares = cand[:, restarts:].reshape(B, SEED_SPARES, restarts, -1)
     spares = jnp.swapaxes(spares, 1, 2).reshape(B * restarts, SEED_SPARES, -1)
@@ -136,11 +142,10 @@ def _nearest_seeds(robot, target, weights, links, key, restarts, pool, lo, hi):
     jax.jit,
     static_argnames=("links", "method", "restarts", "pos_tol", "rot_tol", "max_iters",
                      "attempt_iters", "nullspace", "nullspace_gain", "cost", "optimizer",
-                     "has_q0", "seed_pool"),
+                     "has_q0"),
 )
-def _solve(robot, target, weights, q0, key, *, links, method, restarts, pos_tol, rot_tol,
-           max_iters, attempt_iters, nullspace, nullspace_gain, cost, optimizer, has_q0,
-           seed_pool):
+def _solve(robot, target, weights, q0, key, pool, *, links, method, restarts, pos_tol, rot_tol,
+           max_iters, attempt_iters, nullspace, nullspace_gain, cost, optimizer, has_q0):
     B, L = target.shape[:2]
     n = robot.num_joints
     dtype = target.dtype
@@ -148,9 +153,8 @@ def _solve(robot, target, weights, q0, key, *, links, method, restarts, pos_tol,
     rg = jax.lax.stop_gradient
     k_seed, k_loop = jax.random.split(key)
     candidates = None
-    if seed_pool > 0:
-        seeds, candidates = _nearest_seeds(rg(robot), rg(target), weights, links, k_seed, restarts,
-                                           seed_pool, lo, hi)
+    if pool is not None:
+        seeds, candidates = _nearest_seeds(*pool, rg(target), weights, restarts)
     else:
         seeds = P.sample(k_seed, (B, restarts), lo, hi, dtype)
     if has_q0:
@@ -161,13 +165,13 @@ def _solve(robot, target, weights, q0, key, *, links, method, restarts, pos_tol,
         q_sol, iters = _gradient.gradient_loop(
             rg(robot), rg(tgt), links, q_init, weights, cost=cost, optimizer=optimizer,
             pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters)
+        r = P.residual(P.poses(rg(robot), q_sol, links), rg(tgt))
     else:
-        q_sol, iters = _numerical.newton_loop(
+        q_sol, iters, r = _numerical.newton_loop(
             rg(robot), rg(tgt), links, q_init, weights, k_loop, method=method,
             pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=attempt_iters,
             nullspace=_secondary(nullspace, rg(robot), links), nullspace_gain=nullspace_gain,
             candidates=candidates)
-    r = P.residual(P.poses(rg(robot), q_sol, links), rg(tgt))
     pos, rot = P.errors(r, weights[None])
     inside = jnp.all((q_sol >= lo) & (q_sol <= hi), axis=-1)
     ok = jnp.all((pos <= pos_tol) & (rot <= rot_tol), axis=-1) & inside
@@ -272,12 +276,16 @@ def solve_ik(
                          f"{nullspace!r}")
     has_q0 = q0b is not None
     q0_arg = q0b if has_q0 else jnp.zeros((tgt.shape[0], robot.num_joints), tgt.dtype)
+    k_pool, key = jax.random.split(key)
+    pool = None
+    if seed_pool > 0:
+        pool = _seed_pool(jax.lax.stop_gradient(robot_c), w, k_pool, links=links,
+                          pool=int(seed_pool))
     q, ok, pos, rot, iters = _solve(
-        robot_c, tgt, w, q0_arg, key, links=links, method=method, restarts=int(restarts),
+        robot_c, tgt, w, q0_arg, key, pool, links=links, method=method, restarts=int(restarts),
         pos_tol=float(pos_tol), rot_tol=float(rot_tol), max_iters=int(max_iters),
         attempt_iters=int(attempt_iters), nullspace=nullspace,
-        nullspace_gain=float(nullspace_gain), cost=cost, optimizer=optimizer, has_q0=has_q0,
-        seed_pool=int(seed_pool))
+        nullspace_gain=float(nullspace_gain), cost=cost, optimizer=optimizer, has_q0=has_q0)
     shape_l = batch if single else (*batch, len(links))
     return IKResult(
         q=q.reshape(*batch, robot.num_joints),
