@@ -2,3 +2,4 @@
 
 from jaxkin.ik.solve import IKResult as IKResult
 from jaxkin.ik.solve import solve_ik as solve_ik
+from jaxkin.ik.analytic import analytic_ik as analytic_ik
