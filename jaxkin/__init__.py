@@ -12,7 +12,14 @@ Import the Lie-group modules as namespaces (``from jaxkin import so3, se3``): th
 share names (``so3.exp``, ``se3.exp``).
 """
 
+from jaxkin import distributed as distributed
+from jaxkin import plot as plot
 from jaxkin import robots as robots
+from jaxkin import workspace as workspace
+from jaxkin.distributed import batch_mesh as batch_mesh
+from jaxkin.distributed import shard_batch as shard_batch
+from jaxkin.ik import analytic as analytic
+from jaxkin.ik.analytic import analytic_ik as analytic_ik
 from jaxkin.ik.solve import IKResult as IKResult
 from jaxkin.ik.solve import solve_ik as solve_ik
 from jaxkin.kinematics import constraints as constraints

@@ -118,20 +118,27 @@ def _seed_pool(robot, weights, key, *, links, pool):
 def _nearest_seeds(qs, f_pool, target, weights, restarts):
     """Seeds from a pool of uniform samples, nearest first in pose space.
 
-    Each target takes the restarts * (1 + SEED_SPARES) pool configurations whose poses are
-    closest to it (one GEMM of feature vectors and a top-k). Returns seeds (B, restarts, n)
-    and re-seed candidates (B * restarts, SEED_SPARES, n).
+    Distances come from one GEMM of feature vectors. Returns seeds (B, restarts, n) and
+    re-seed candidates (B * restarts, SEED_SPARES, n).
     """
     B = target.shape[0]
     pool = qs.shape[0]
     f_t = _pose_features(target[..., :3, :], weights)           # (B, F)
     d = (jnp.sum(f_pool * f_pool, axis=-1)[None, :] - 2.0 * f_t @ f_pool.T)  # |f_t|^2 omitted
     want = restarts * (1 + SEED_SPARES)
-    k = min(pool, want)
-    _, idx = jax.lax.top_k(-d, k)                                 # (B, k)
-    cand = qs[idx]                                                # (B, k, n)
-    if k < want:
-        cand = jnp.tile(cand, (1, -(-want // k), 1))[:, :want]
+    # The pool is cut into `want` equal parts and each target takes the nearest sample of
+    # every part, nearest first: diverse seeds from one pass over d, and no top-k (whose
+    # XLA lowering gathers a batch sharded over devices onto each of them).
+    parts = max(1, min(want, pool))
+    size = pool // parts
+    d = d[:, :parts * size].reshape(B, parts, size)
+    best = jnp.argmin(d, axis=-1)                                 # (B, parts)
+    best_d = jnp.take_along_axis(d, best[..., None], axis=-1)[..., 0]
+    order = jnp.argsort(best_d, axis=-1)
+    idx = jnp.take_along_axis(best, order, axis=-1) + size * order  # (B, parts) pool indices
+    cand = qs[idx]                                                # (B, parts, n)
+    if parts < want:
+        cand = jnp.tile(cand, (1, -(-want // parts), 1))[:, :want]
     seeds = cand[:, :restarts]
     spares = cand[:, restarts:].reshape(B, SEED_SPARES, restarts, -1)
     spares = jnp.swapaxes(spares, 1, 2).reshape(B * restarts, SEED_SPARES, -1)

@@ -21,8 +21,17 @@ from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from jaxkin.kinematics.fk import _axis_index, _link_transforms, _prepare, link_poses
+from jaxkin.kinematics.fk import (
+    _axis_index,
+    _choose_traversal,
+    _level_joint_data,
+    _level_transforms,
+    _link_transforms,
+    _prepare,
+    link_poses,
+)
 from jaxkin.lie import se3, so3
 from jaxkin.model.robot import Robot
 
@@ -98,8 +107,20 @@ def _cross(a: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def _space_columns(robot: Robot, q: jax.Array, links: Sequence[int]):
-    """Per link: its world pose (B, 3, 4) and its space Jacobian (B, 6, n) (MR eq. 5.11)."""
+def _space_columns(robot: Robot, q: jax.Array, links: Sequence[int], traversal: str = "auto"):
+    """Per link: its world pose (B, 3, 4) and its space Jacobian (B, 6, n) (MR eq. 5.11).
+
+    q is (B, n) in the robot's dtype. The traversal is chosen by `fk._choose_traversal`
+    (the IK solvers call this, so long chains get the level scan there too).
+    """
+    if _choose_traversal(robot, links, traversal) == "levels":
+        T, J = _space_jacobians_levels(robot, q, links)
+        return [(T[:, k], J[:, k]) for k in range(len(links))]
+    return _space_columns_unrolled(robot, q, links)
+
+
+def _space_columns_unrolled(robot: Robot, q: jax.Array, links: Sequence[int]):
+    """`_space_columns` by the unrolled loop of `fk._link_transforms`."""
     frames: dict = {}
     world = _link_transforms(robot, q, links, joint_frames=frames)
     B, n = q.shape
@@ -142,6 +163,48 @@ def _space_columns(robot: Robot, q: jax.Array, links: Sequence[int]):
     return out
 
 
+def _space_jacobians_levels(robot: Robot, q: jax.Array, links: Sequence[int]):
+    """World poses (B, L, 3, 4) and space Jacobians (B, L, 6, n) via the level scan of FK.
+
+    The same columns as `_space_columns`, vectorised over the joint frames the scan returns:
+    a supported 1-DOF joint with frame (R, p), axis a, rotation gain kw and translation t
+    per unit value (`_level_joint_data`) has the column [kw R a; R t + p x (kw R a)], times
+    its mimic multiplier, added to its driving coordinate's column.
+    """
+    T, frames, joint, slot_of_link = _level_transforms(robot, q, links, joint_frames=True)
+    _, _, axis, kw, t, _, scale, _ = _level_joint_data(robot, joint[None], q.dtype)
+    axis, kw, t, scale = axis[0], kw[0], t[0], scale[0]
+    R, p = frames[:, :, :3], frames[:, :, 3]  # (S, 3, 3, B), (S, 3, B)
+
+    def rotate(x):  # R x for per-slot constant vectors x (S, 3)
+        return sum(R[:, :, k] * x[:, None, k, None] for k in range(3))
+
+    w = kw[:, None, None] * rotate(axis)
+    v = rotate(t) + _cross(p.swapaxes(1, 2), w.swapaxes(1, 2)).swapaxes(1, 2)
+    cols = scale[:, None, None] * jnp.concatenate([w, v], axis=1)  # (S, 6, B)
+    zero_slot = cols.shape[0]
+    cols = jnp.concatenate([cols, jnp.zeros_like(cols[:1])], axis=0)
+
+    # Static gather plan: entry [k, l, c] is the k-th slot feeding coordinate c of link l.
+    B, n = q.shape
+    feeds: list[list[list[int]]] = [[[] for _ in range(n)] for _ in links]
+    for li, link in enumerate(links):
+        for i in robot.ancestors(link):
+            j = robot.link_joint[i]
+            if j < 0 or robot.joints[j].kind == "fixed":
+                continue
+            info = robot.joints[j]
+            coord = info.mimic if info.mimic >= 0 else info.q_index[0]
+            feeds[li][coord].append(slot_of_link[i])
+    K = max([1] + [len(f) for per_link in feeds for f in per_link])
+    plan = np.full((K, len(links), n), zero_slot, dtype=np.int32)
+    for li, per_link in enumerate(feeds):
+        for c, slots in enumerate(per_link):
+            plan[: len(slots), li, c] = slots
+    J = sum(cols[plan[k]] for k in range(K))  # (L, n, 6, B)
+    return T, jnp.transpose(J, (3, 0, 2, 1))
+
+
 def _change_frame(J: jax.Array, T: jax.Array, frame: str, point=None) -> jax.Array:
     """Convert a space Jacobian (..., 6, n) to `frame` given the link pose T (..., 3 or 4, 4)."""
     if frame == "space":
@@ -165,7 +228,8 @@ def _change_frame(J: jax.Array, T: jax.Array, frame: str, point=None) -> jax.Arr
 
 
 def jacobians(
-    robot: Robot, q: jax.Array, links: Sequence[str | int], frame: str = "space"
+    robot: Robot, q: jax.Array, links: Sequence[str | int], frame: str = "space", *,
+    traversal: str = "auto",
 ) -> jax.Array:
     """Closed-form Jacobians of several links from one FK pass.
 
@@ -174,22 +238,33 @@ def jacobians(
         q: (..., num_joints) configurations.
         links: link names or indices.
         frame: "space", "body" or "world_aligned" (see the module docstring).
+        traversal: "auto", "unrolled" or "levels": how FK walks the tree (same results;
+            `jaxkin.kinematics.fk.TRAVERSALS`).
     Returns:
         (..., len(links), 6, num_joints) Jacobians, rows [angular; linear], dtype of q.
     """
     _check_frame(frame)
     idx = [robot.link_index(link) for link in links]
+    path = _choose_traversal(robot, idx, traversal)
     robot_c, qb, batch = _prepare(robot, q)
     B = qb.shape[0]
-    per_link = _space_columns(robot_c, qb, idx)
-    Js = jnp.stack([J for _, J in per_link], axis=1)
+    if path == "levels":
+        T, Js = _space_jacobians_levels(robot_c, qb, idx)
+    else:
+        per_link = _space_columns_unrolled(robot_c, qb, idx)
+        Js = jnp.stack([J for _, J in per_link], axis=1)
+        T = None
+        if frame != "space":
+            T = jnp.stack([jnp.broadcast_to(world, (B, 3, 4)) for world, _ in per_link], axis=1)
     if frame != "space":
-        T = jnp.stack([jnp.broadcast_to(world, (B, 3, 4)) for world, _ in per_link], axis=1)
         Js = _change_frame(Js, T, frame)
     return Js.reshape(*batch, len(idx), 6, robot.num_joints)
 
 
-def jacobian(robot: Robot, q: jax.Array, link: str | int, frame: str = "space") -> jax.Array:
+def jacobian(
+    robot: Robot, q: jax.Array, link: str | int, frame: str = "space", *,
+    traversal: str = "auto",
+) -> jax.Array:
     """Closed-form Jacobian of one link (MR 5.1.1-5.1.2; Handbook Table 1.11).
 
     Args:
@@ -198,12 +273,13 @@ def jacobian(robot: Robot, q: jax.Array, link: str | int, frame: str = "space") 
         link: link name or index.
         frame: "space" (MR J_s), "body" (MR J_b) or "world_aligned" (link-origin velocity
             and angular velocity in world coordinates).
+        traversal: "auto", "unrolled" or "levels" (see `jacobians`).
     Returns:
         (..., 6, num_joints) Jacobian, rows [angular; linear].
     Raises:
         ValueError: unknown frame or wrong q shape; KeyError: unknown link.
     """
-    return jacobians(robot, q, [link], frame)[..., 0, :, :]
+    return jacobians(robot, q, [link], frame, traversal=traversal)[..., 0, :, :]
 
 
 def point_jacobian(robot: Robot, q: jax.Array, link: str | int, point) -> jax.Array:
