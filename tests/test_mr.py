@@ -28,7 +28,7 @@ MR_SHAPES = ((), (4,), (2, 3))
 
 # One jit wrapper per function, reused by every test (each new shape/dtype compiles once).
 # Chapters 4-5 (FKin*, Jacobian*) are tested in test_mr_ch45.py.
-CH3 = [name for name in mr.__all__ if not name.startswith(("FKin", "Jacobian"))]
+CH3 = [name for name in mr.__all__ if not name.startswith(("FKin", "Jacobian", "IKin"))]
 _JIT = {name: jax.jit(getattr(mr, name)) for name in CH3}
 
 
