@@ -33,7 +33,7 @@ def test_newton_raphson_solves_bundled_robot(name):
     assert_successes_verified(name, link, res, T, 1e-6, 1e-5)
 
 
-@pytest.mark.parametrize("name", ["planar_3r", "ur5", "panda"])
+@pytest.mark.parametrize("name", ROBOTS)
 def test_gradient_method_with_lbfgs_solves_bundled_robot(name):
     robot, link, _, T = targets(name, seed=8, n=8)
     res = jaxkin.solve_ik(robot, T, link, method="gradient", pos_tol=1e-4, rot_tol=1e-3,
