@@ -22,7 +22,6 @@ import argparse
 import time
 
 import numpy as np
-
 from _harness import device_info, print_table
 
 STRICT = (1e-6, 1e-5)
@@ -262,18 +261,17 @@ def main(argv=None) -> list[dict]:
                    attempt_iters=100)
         if args.no_peers:
             continue
-        for label, fn in (
-            ("rtb", lambda: (run_rtb(rows, name, q_true, q_guess, True),
-                             run_rtb(rows, name, q_true, q_guess, False))),
-            ("pinocchio", lambda: run_pin_clik(rows, name, targets, q_guess, fk, lo, hi,
-                                               min(n, 256))),
-            ("pytorch_kinematics", lambda: None if args.quick else
-             run_pk(rows, name, link, targets, fk, lo, hi)),
-            ("modern_robotics", lambda: None if args.quick else
-             run_mr(rows, name, robot, link, targets, q_guess, fk, lo, hi, 128)),
-        ):
+        peers = [("rtb", run_rtb, (rows, name, q_true, q_guess, True)),
+                 ("rtb", run_rtb, (rows, name, q_true, q_guess, False)),
+                 ("pinocchio", run_pin_clik, (rows, name, targets, q_guess, fk, lo, hi,
+                                              min(n, 256)))]
+        if not args.quick:
+            peers += [("pytorch_kinematics", run_pk, (rows, name, link, targets, fk, lo, hi)),
+                      ("modern_robotics", run_mr, (rows, name, robot, link, targets, q_guess,
+                                                   fk, lo, hi, 128))]
+        for label, fn, fn_args in peers:
             try:
-                fn()
+                fn(*fn_args)
             except Exception as e:  # a missing or broken peer is reported, not fatal
                 print(f"[{label} skipped: {type(e).__name__}: {e}]")
     cols = ["robot", "solver", "dtype", "strict", "strict_in_limits", "loose",

@@ -83,7 +83,8 @@ def test_unreachable_targets_fail_finitely_and_leave_the_others_alone():
     bad[::3] = True
     assert not np.any(np.asarray(res.success)[bad])
     assert np.all(np.asarray(res.position_error)[bad] > 1.0)  # the Panda reaches ~0.9 m
-    assert np.isfinite(np.asarray(res.q)).all() and np.isfinite(np.asarray(res.position_error)).all()
+    assert np.isfinite(np.asarray(res.q)).all()
+    assert np.isfinite(np.asarray(res.position_error)).all()
     alone = jaxkin.solve_ik(robot, T, link, key=jax.random.PRNGKey(1))
     ok = ~bad
     np.testing.assert_array_equal(np.asarray(res.success)[ok], np.asarray(alone.success)[ok])

@@ -19,6 +19,7 @@ the cost is 0.5 * sum_l |w * r_l|^2.
 from __future__ import annotations
 
 from collections.abc import Sequence
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -34,7 +35,8 @@ def parse_links(robot: Robot, link) -> tuple[tuple[int, ...], bool]:
         return (robot.link_index(link),), True
     if isinstance(link, Sequence) and len(link) > 0:
         return tuple(robot.link_index(x) for x in link), False
-    raise ValueError(f"link: expected a link name, an index or a non-empty list of them, got {link!r}")
+    raise ValueError(f"link: expected a link name, an index or a non-empty list of them, "
+                     f"got {link!r}")
 
 
 def check_targets(target, num_links: int, single: bool, dtype) -> jax.Array:

@@ -42,7 +42,6 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
     N, n = q_init.shape
     lo, hi, wrap = P.limits(robot)
     opt = optimizer if optimizer is not None else default_optimizer(max_iters)
-    w = weights[None]
     extra = _needs_value(opt)
 
     def objective(q1, tgt1):  # one element: q1 (n,), tgt1 (L, 4, 4)

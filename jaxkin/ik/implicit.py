@@ -8,7 +8,8 @@ solution),
     (J^T W^2 J) dq = -J^T W^2 (dr/dx) dx,
 
 so dq/dx needs one linear solve with the Gauss-Newton matrix, not a backward pass through the
-iterations. A small damping (1e3 eps times the mean squared entry of W J) keeps the solve finite for redundant arms (it picks the minimum-norm tangent) and near singularities.
+iterations. A small damping (1e3 eps times the mean squared entry of W J) keeps the solve
+finite for redundant arms (it picks the minimum-norm tangent) and near singularities.
 Coordinates resting on a joint limit are held there: their tangent is zero and their columns
 leave J (the active set of the bound constraints).
 

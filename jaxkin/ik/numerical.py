@@ -9,12 +9,17 @@ a vmapped while_loop, and every element carries its own state:
   iteration count (the slowest element) is the only coupling: a batch costs
   (iterations of its slowest element) x (batch size) evaluations of FK and the Jacobian;
 * an element that stalls (no convergence within `attempt_iters` iterations of its current
-  seed, or damping at its ceiling) is re-seeded in place from a fresh uniform sample within the
-  limits; the best configuration it has visited is kept.
+  seed, or damping at its ceiling) is re-seeded in place, from its next nearest-pose candidate
+  while they last and then from uniform samples within the limits; the best configuration it
+  has visited is kept.
 
-Every step is followed by the projection onto the joint limits (clip; continuous joints wrap to
-(-pi, pi]), so all iterates, and the result, are within limits. Each iteration costs one FK +
-Jacobian evaluation and one small SPD solve per element.
+Joint limits: a coordinate resting on a bound whose descent direction points out of the box
+leaves the step (the active set), so the other joints compensate instead of the clip stalling
+the element, and every step is followed by the projection onto the limits (clip; continuous
+joints wrap to (-pi, pi]), so all iterates, and the result, are within limits. With a
+null-space objective, secondary steps are taken only from configurations that meet the task,
+alternating with task steps that remove their second-order drift. Each iteration costs one
+FK + Jacobian evaluation and one small SPD solve per element.
 """
 
 from __future__ import annotations
@@ -29,7 +34,6 @@ from jaxkin.ik import _problem as P
 from jaxkin.kinematics.jacobian import _change_frame, _space_columns
 from jaxkin.lie import se3
 from jaxkin.model.robot import Robot
-
 
 # Damping schedule of Levenberg-Marquardt: initial value, factor on success / on failure.
 LAM0, LAM_DOWN, LAM_UP, LAM_COST = 1e-2, 0.3, 4.0, 2.0
@@ -116,7 +120,6 @@ def newton_loop(
     lo, hi, wrap = P.limits(robot)
     w = weights[None]  # (1, L, 6)
     m = 6 * L
-    w_flat = jnp.broadcast_to(w, (N, L, 6)).reshape(N, m)
     eps = jnp.finfo(dtype).eps
     lam_min, lam_max = jnp.asarray(1e-9 if eps < 1e-10 else 1e-6, dtype), jnp.asarray(1e4, dtype)
     pinv_eps = jnp.asarray(1e-12 if eps < 1e-10 else 1e-7, dtype)
