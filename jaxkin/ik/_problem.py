@@ -41,10 +41,7 @@ def parse_links(robot: Robot, link) -> tuple[tuple[int, ...], bool]:
 
 def check_targets(target, num_links: int, single: bool, dtype) -> jax.Array:
     """Targets as (..., L, 4, 4) in `dtype`; shape errors at trace time; validity if concrete."""
-    target = jnp.asarray(target)
-    if not jnp.issubdtype(target.dtype, jnp.floating):
-        target = target.astype(dtype)
-    target = target.astype(dtype)
+    target = jnp.asarray(target).astype(dtype)
     want = "(..., 4, 4)" if single else f"(..., {num_links}, 4, 4)"
     if single:
         if target.ndim < 2 or target.shape[-2:] != (4, 4):
@@ -136,12 +133,17 @@ def residual(T: jax.Array, target: jax.Array) -> jax.Array:
     return jnp.concatenate([so3.log(E), r_pos], axis=-1)
 
 
-def residual_and_jacobian(robot: Robot, q: jax.Array, target: jax.Array, links):
-    """Residual (N, L, 6) and its Jacobian d r / d q (N, L, 6, n) at q (N, n)."""
+def poses_and_space_jacobians(robot: Robot, q: jax.Array, links):
+    """From one FK pass: poses (N, L, 3, 4) and space Jacobians (N, L, 6, n) of `links`."""
     per_link = _space_columns(robot, q, list(links))
     N = q.shape[0]
     T = jnp.stack([jnp.broadcast_to(W, (N, 3, 4)) for W, _ in per_link], axis=1)
-    J_s = jnp.stack([J for _, J in per_link], axis=1)
+    return T, jnp.stack([J for _, J in per_link], axis=1)
+
+
+def residual_and_jacobian(robot: Robot, q: jax.Array, target: jax.Array, links):
+    """Residual (N, L, 6) and its Jacobian d r / d q (N, L, 6, n) at q (N, n)."""
+    T, J_s = poses_and_space_jacobians(robot, q, links)
     J = _change_frame(J_s, T, "world_aligned")  # (N, L, 6, n): [w; origin velocity]
     r = residual(T, target)
     R_d = target[..., :3, :3]

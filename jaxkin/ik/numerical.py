@@ -31,7 +31,7 @@ import jax.numpy as jnp
 
 from jaxkin.ik import _linalg
 from jaxkin.ik import _problem as P
-from jaxkin.kinematics.jacobian import _change_frame, _space_columns
+from jaxkin.kinematics.jacobian import _change_frame
 from jaxkin.lie import se3
 from jaxkin.model.robot import Robot
 
@@ -74,10 +74,7 @@ def _evaluate(robot, q, target, links, method):
         r, J = P.residual_and_jacobian(robot, q, target, links)
         return _Eval(r, J, r)
     # Newton-Raphson, MR 6.2: body twist V_b = log(T_sb^-1 T_sd) and the body Jacobian J_b.
-    per_link = _space_columns(robot, q, list(links))
-    N = q.shape[0]
-    T = jnp.stack([jnp.broadcast_to(W, (N, 3, 4)) for W, _ in per_link], axis=1)
-    J_s = jnp.stack([J for _, J in per_link], axis=1)
+    T, J_s = P.poses_and_space_jacobians(robot, q, links)
     J_b = _change_frame(J_s, T, "body")
     bottom = jnp.broadcast_to(jnp.array([0, 0, 0, 1], q.dtype), (*T.shape[:2], 1, 4))
     T4 = jnp.concatenate([T, bottom], axis=-2)

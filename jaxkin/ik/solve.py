@@ -273,14 +273,10 @@ def solve_ik(
         attempt_iters = 15
     if key is None:
         key = jax.random.PRNGKey(0)
-    if isinstance(nullspace, str) or nullspace is None:
-        pass
-    elif not callable(nullspace):
+    if not (nullspace is None or nullspace in ("centering", "manipulability")
+            or callable(nullspace)):
         raise ValueError(f"nullspace: expected None, 'centering', 'manipulability' or a "
-                         f"callable, got {nullspace!r}")
-    if isinstance(nullspace, str) and nullspace not in ("centering", "manipulability"):
-        raise ValueError(f"nullspace: expected 'centering' or 'manipulability', got "
-                         f"{nullspace!r}")
+                         f"callable cost(robot, q), got {nullspace!r}")
     has_q0 = q0b is not None
     q0_arg = q0b if has_q0 else jnp.zeros((tgt.shape[0], robot.num_joints), tgt.dtype)
     k_pool, key = jax.random.split(key)
