@@ -51,7 +51,7 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, _HERE)  # for _harness / robots_for_bench when run as a script
 sys.path.insert(1, os.path.dirname(_HERE))  # the repo root, when jaxkin is not installed
 
-FULL_BATCHES = (1, 16, 256, 4096, 65536)
+FULL_BATCHES = (1, 16, 256, 4096, 65536, 262144, 1048576)
 QUICK_BATCHES = (1, 16, 256, 4096)
 
 
@@ -89,6 +89,19 @@ def _parse() -> argparse.Namespace:
         default=1,
         help="CPU threads per library (default 1, as Pinocchio's loop; 0: defaults)",
     )
+    p.add_argument(
+        "--peer-max-batch",
+        type=int,
+        default=65536,
+        help="largest B timed for the peers (jaxkin runs every B; default 65536)",
+    )
+    p.add_argument(
+        "--both-cores",
+        action="store_true",
+        help="after the one-thread tables, rerun jaxkin alone with XLA's default threads in a "
+        "subprocess and print that table too",
+    )
+    p.add_argument("--jaxkin-only", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="write machine-readable results (JSON) here")
     args = p.parse_args()
@@ -180,6 +193,15 @@ def main() -> None:
         with open(args.out, "w") as f:
             json.dump(results, f, indent=1, default=str)
         print(f"wrote {args.out}")
+    if args.both_cores and not args.jaxkin_only:
+        import subprocess
+
+        cmd = [sys.executable, os.path.abspath(__file__), "--threads", "0", "--jaxkin-only",
+               "--robots", ",".join(args.robots),
+               "--batches", ",".join(str(b) for b in args.batches),
+               "--repeats", str(args.repeats), "--budget", str(args.budget)]
+        print("=== jaxkin with XLA's default threads (both cores), same batches ===", flush=True)
+        subprocess.run(cmd, check=True)
 
 
 def _bench_robot(
@@ -214,6 +236,8 @@ def _bench_robot(
     q_all = rb.configurations(robot, Bmax, seed=args.seed)  # float64, jaxkin order
 
     peers: dict = {}
+    if args.jaxkin_only:
+        pin = pk = pyroki = None
     if pin is not None:
         t0 = time.perf_counter()
         model = pin.buildModelFromXML(text)
@@ -465,6 +489,8 @@ def _bench_robot(
 
     for B in args.batches:
         for lib, op, make in cases:
+            if lib != "jaxkin" and B > args.peer_max_batch:
+                continue
             spec = make(B)
             if spec[0] == "jax":
                 _, fn, q = spec
@@ -500,7 +526,10 @@ def _bench_robot(
         ],
     )
     print()
+    roof = _roofline(jax, jnp, np, jaxkin, robot, ee, q_jk, rows, timeit, print_table,
+                     max(args.batches))
     return {
+        "roofline": roof,
         "urdf_links": robot.num_links,
         "num_joints": robot.num_joints,
         "end_effector": ee,
@@ -508,6 +537,52 @@ def _bench_robot(
         "correctness_B16": check,
         "rows": rows,
     }
+
+
+def _roofline(jax, jnp, np, jaxkin, robot, ee, q_jk, rows, timeit, print_table, B):
+    """What bounds each jaxkin op at the largest B, from its compiled program and this machine.
+
+    * bytes written per configuration: the output of the op;
+    * write-only kernel: a program that writes an output of the same shape and dtype from q and
+      does nothing else (a broadcast and one multiply), timed in the same run: the memory
+      bound of writing that output (fresh output buffers included, as for the op itself);
+    * fusions and ops: kernels XLA emits for the op's program (each one pass over its data);
+      temp bytes: XLA's buffer assignment (`memory_analysis`) per configuration.
+    """
+    q = jax.device_put(q_jk[:B])
+    ops = {"ee pose": lambda q: jaxkin.link_pose(robot, q, ee),
+           "all links": lambda q: jaxkin.forward_kinematics(robot, q)}
+    out_rows = []
+    for op, fn in ops.items():
+        compiled = jax.jit(fn).lower(q).compile()
+        hlo = compiled.as_text()
+        shape = jax.eval_shape(fn, q)
+        per_cfg = shape.size * np.dtype(shape.dtype).itemsize / B
+        mem = compiled.memory_analysis()
+        temp = getattr(mem, "temp_size_in_bytes", None) if mem is not None else None
+
+        def write_only(q, shape=shape):
+            lead = q[:, :1].reshape((B,) + (1,) * (len(shape.shape) - 1))
+            return jnp.broadcast_to(lead, shape.shape) * 2.0
+
+        w = timeit(write_only, q, repeats=10)
+        got = [r for r in rows if r["library"] == "jaxkin" and r["op"] == op and r["B"] == B]
+        cfg_s = got[0]["configs/s"] if got else None
+        bound = B / w["median_s"]
+        out_rows.append({
+            "op": op, "B": B, "bytes out/cfg": per_cfg,
+            "temp bytes/cfg": None if temp is None else temp / B,
+            "fusions": hlo.count(" fusion("), "HLO ops": hlo.count(" = "),
+            "jaxkin configs/s": cfg_s, "write-only configs/s": bound,
+            "fraction of write bound": None if cfg_s is None else cfg_s / bound,
+        })
+    print(f"--- roofline at B={B} (float32, one run): the op against a write-only kernel "
+          "with the same output ---")
+    print_table(out_rows, ["op", "B", "bytes out/cfg", "temp bytes/cfg", "fusions", "HLO ops",
+                           "jaxkin configs/s", "write-only configs/s",
+                           "fraction of write bound"])
+    print()
+    return out_rows
 
 
 if __name__ == "__main__":

@@ -209,7 +209,7 @@ def main() -> None:
         f: np.asarray(
             jax.jit(lambda q, f=f: jaxkin.jacobian(robot, q, ee, f))(q_jk[:Bc]), np.float64
         )
-        for f in ("space", "world_aligned")
+        for f in ("space", "body", "world_aligned")
     }
     check = []
     for f in ("space", "world_aligned"):
@@ -222,7 +222,8 @@ def main() -> None:
         )
     if "pin" in peers:
         model, data, qs, fid, cols = peers["pin"]
-        for rf, f in ((pin.WORLD, "space"), (pin.LOCAL_WORLD_ALIGNED, "world_aligned")):
+        for rf, f in ((pin.WORLD, "space"), (pin.LOCAL, "body"),
+                      (pin.LOCAL_WORLD_ALIGNED, "world_aligned")):
             J = np.stack([pin.computeFrameJacobian(model, data, qs[b], fid, rf) for b in range(Bc)])
             J = _swap(J)[..., cols]
             check.append(
@@ -287,7 +288,7 @@ def main() -> None:
     # Each case: (library, frame, make) with make(B) -> ("jax", fn, q) or
     # ("host", fn, scale, note).
     cases: list = []
-    for f in ("space", "world_aligned"):
+    for f in ("space", "body", "world_aligned"):
         cases += [
             (
                 "jaxkin closed form",
@@ -339,7 +340,8 @@ def main() -> None:
 
         cases += [
             (f"pinocchio {rf} (f64, loop)", f, pin_case(rf))
-            for rf, f in ((pin.WORLD, "space"), (pin.LOCAL_WORLD_ALIGNED, "world_aligned"))
+            for rf, f in ((pin.WORLD, "space"), (pin.LOCAL, "body"),
+                          (pin.LOCAL_WORLD_ALIGNED, "world_aligned"))
         ]
 
     t_start = time.perf_counter()

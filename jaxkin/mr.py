@@ -70,12 +70,17 @@ References:
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.typing import ArrayLike
 
+from jaxkin.kinematics.fk import link_pose
 from jaxkin.lie import screws, se3, so3
 from jaxkin.lie._numerics import as_float, check_trailing, normalize, safe_norm
+from jaxkin.model.poe import from_poe
 
 __all__ = [
     # Basic helpers
@@ -465,6 +470,38 @@ def _product(Es: jax.Array, first: jax.Array | None = None, last: jax.Array | No
     return jnp.broadcast_to(T, (*Es.shape[:-3], 4, 4))
 
 
+@functools.lru_cache(maxsize=64)
+def _poe_robot(M_bytes: bytes, S_bytes: bytes, n: int, body: bool, dtype: str):
+    """The serial `Robot` of a concrete screw list (cached), or None if `from_poe` refuses it
+    (screws that are not unit screw axes)."""
+    M = np.frombuffer(M_bytes, np.float64).reshape(4, 4)
+    S = np.frombuffer(S_bytes, np.float64).reshape(6, n)
+    try:
+        return from_poe(S.T, M, body=body, name="mr_chain", dtype=jnp.dtype(dtype))
+    except ValueError:
+        return None
+
+
+def _kernel_fk(M, screws, thetalist, body: bool):
+    """FK of a concrete chain through the kinematics kernel; None if it does not apply (traced
+    or non-screw inputs)."""
+    if any(isinstance(x, jax.core.Tracer) for x in (M, screws)):
+        return None
+    M_np = np.asarray(M, np.float64)
+    S_np = np.asarray(screws, np.float64)
+    if M_np.shape != (4, 4) or S_np.ndim != 2 or S_np.shape[0] != 6 or not S_np.shape[1]:
+        return None
+    default = jnp.dtype(jnp.result_type(float)).name  # float64 with x64, else float32
+    robot = _poe_robot(M_np.tobytes(), S_np.tobytes(), S_np.shape[1], body, default)
+    if robot is None:
+        return None
+    theta = jnp.asarray(thetalist)
+    dtype = theta.dtype if jnp.issubdtype(theta.dtype, jnp.floating) else as_float(M_np).dtype
+    if theta.ndim == 0 or theta.shape[-1] != S_np.shape[1]:
+        return None  # the checked path raises the documented error
+    return link_pose(robot, theta.astype(dtype))
+
+
 def FKinBody(M: ArrayLike, Blist: ArrayLike, thetalist: ArrayLike) -> jax.Array:
     """Forward kinematics, body form: T = M exp([B_1] theta_1) ... exp([B_n] theta_n).
 
@@ -483,6 +520,9 @@ def FKinBody(M: ArrayLike, Blist: ArrayLike, thetalist: ArrayLike) -> jax.Array:
     References:
         Lynch & Park, Modern Robotics (2017), section 4.1.3, eq. 4.16.
     """
+    out = _kernel_fk(M, Blist, thetalist, body=True)
+    if out is not None:
+        return out
     B, Es = _chain(Blist, thetalist, "Blist")
     return _product(Es, first=_home(M, B.dtype))
 
@@ -504,6 +544,9 @@ def FKinSpace(M: ArrayLike, Slist: ArrayLike, thetalist: ArrayLike) -> jax.Array
     References:
         Lynch & Park, Modern Robotics (2017), section 4.1.1, eq. 4.14.
     """
+    out = _kernel_fk(M, Slist, thetalist, body=False)
+    if out is not None:
+        return out
     S, Es = _chain(Slist, thetalist, "Slist")
     return _product(Es, last=_home(M, S.dtype))
 

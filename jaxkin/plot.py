@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin.kinematics import manipulability as manip
-from jaxkin.kinematics.fk import _link_transforms, _prepare
+from jaxkin.kinematics import tree
 from jaxkin.kinematics.jacobian import jacobian
 from jaxkin.model.robot import Robot
 
@@ -69,9 +69,7 @@ def _equal_3d(ax, pts: np.ndarray) -> None:
 @jax.jit
 def _frames(rob: Robot, qb: jax.Array):
     """World poses of every link and the joint frames before their motion (one compile)."""
-    frames: dict = {}
-    world = _link_transforms(rob, qb, range(rob.num_links), joint_frames=frames)
-    return world, {j: W for j, (W, _) in frames.items()}
+    return tree.joint_frames(rob, qb)
 
 
 @functools.partial(jax.jit, static_argnames=("link", "part", "kind"))
@@ -81,7 +79,7 @@ def _ellipsoid(rob: Robot, q: jax.Array, *, link, part, kind):
 
 def _skeleton(rob: Robot, q) -> tuple[np.ndarray, list, list]:
     """Link origins (num_links, 3), segments [(a, b)] and joint arrows [(origin, axis)]."""
-    rob_c, qb, _ = _prepare(rob, jnp.asarray(q))
+    rob_c, qb, _ = tree.prepare(rob, jnp.asarray(q))
     if qb.shape[0] != 1:
         raise ValueError(f"q: expected one configuration ({rob.num_joints},), got "
                          f"{tuple(jnp.shape(q))}")
@@ -286,7 +284,7 @@ def manipulability_ellipsoid(
 
     Args:
         rob, q: the robot and one configuration.
-        link: the link (default `jaxkin.robots.end_effector(rob)`).
+        link: the link (default the robot's tip link, `Robot.tip_link`).
         part: "linear" or "angular" (3-D ellipsoids only).
         kind: "velocity" or "force".
         scale: multiply the semi-axes (default: largest semi-axis = 25% of the robot extent).
@@ -294,11 +292,9 @@ def manipulability_ellipsoid(
     Returns:
         The matplotlib Figure.
     """
-    from jaxkin import robots as _robots
-
     if part not in ("linear", "angular"):
         raise ValueError(f"part: expected 'linear' or 'angular' (a 3-D ellipsoid), got {part!r}")
-    link = _robots.end_effector(rob) if link is None else link
+    link = rob.tip_link if link is None else link
     link = rob.link_names[rob.link_index(link)]
     E = _ellipsoid(rob, rob.check_q(q), link=link, part=part, kind=kind)
     axes, lengths = np.asarray(E.axes, np.float64), np.asarray(E.lengths, np.float64)

@@ -44,8 +44,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin.kinematics import manipulability as manip
-from jaxkin.kinematics.fk import forward_kinematics, link_pose
+from jaxkin.kinematics import tree
+from jaxkin.kinematics.fk import link_pose
 from jaxkin.kinematics.jacobian import jacobian
+from jaxkin.model.joints import is_pure_rotation
 from jaxkin.model.robot import Robot
 
 __all__ = [
@@ -232,20 +234,19 @@ class ReachabilityMap:
 def _first_axis(robot: Robot, link: str) -> tuple[np.ndarray, np.ndarray]:
     """Origin and unit axis (world) of the first joint moving `link` (zeros if it has none)."""
     chain = robot.ancestors(link)
-    q0 = jnp.zeros(robot.num_joints, robot.dtype)
-    for i in chain:
-        j = robot.link_joint[i]
-        if j < 0 or robot.joints[j].kind == "fixed":
-            continue
-        parent = robot.joints[j].parent
-        T = np.asarray(forward_kinematics(robot, q0)[parent], np.float64)
-        T = T @ np.asarray(robot.T_parent_joint[j], np.float64)
-        axis = np.zeros(3)
-        if robot.joints[j].kind in ("revolute", "continuous"):
-            axis = T[:3, :3] @ np.asarray(robot.axis[j], np.float64)
-            axis /= np.linalg.norm(axis)
-        return T[:3, 3], axis
-    return np.zeros(3), np.zeros(3)
+    moving = [robot.link_joint[i] for i in chain[1:]
+              if robot.joints[robot.link_joint[i]].kind != "fixed"]
+    if not moving:
+        return np.zeros(3), np.zeros(3)
+    j = moving[0]
+    rob, q0, _ = tree.prepare(robot, jnp.zeros(robot.num_joints, robot.dtype))
+    _, frames = tree.joint_frames(rob, q0)
+    W = np.asarray(frames[j][0], np.float64)
+    axis = np.zeros(3)
+    if is_pure_rotation(robot.joints[j].kind):  # the axis the first joint turns about
+        axis = W[:, :3] @ np.asarray(robot.axis[j], np.float64)
+        axis /= np.linalg.norm(axis)
+    return W[:, 3], axis
 
 
 def _init_state(shape, n_bins: int, dtype) -> dict:
@@ -349,7 +350,7 @@ def reachability_map(
 
     Args:
         robot: the robot (its dtype is used throughout).
-        link: link name (default: `jaxkin.robots.end_effector(robot)`).
+        link: link name (default: the robot's tip link, `Robot.tip_link`).
         samples: number of configurations.
         voxel_size: voxel edge, metres.
         bounds: ((xmin, ymin, zmin), (xmax, ymax, zmax)) of the grid; default: the box of
@@ -368,9 +369,7 @@ def reachability_map(
     Raises:
         ValueError: bad sizes, bounds or part; KeyError: unknown link.
     """
-    from jaxkin import robots as _robots
-
-    link = _robots.end_effector(robot) if link is None else link
+    link = robot.tip_link if link is None else link
     link = robot.link_names[robot.link_index(link)]
     if part not in _PARTS:
         raise ValueError(f"part: expected one of {_PARTS}, got {part!r}")

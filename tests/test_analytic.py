@@ -29,7 +29,7 @@ def _rotation_oracle(R_fn, x, frame):
     R, dR = jax.vmap(lambda t: jax.jvp(R_fn, (x,), (jnp.broadcast_to(t, x.shape),)),
                      out_axes=(None, 0))(jnp.eye(k, dtype=x.dtype))
     Rt = jnp.swapaxes(R, -1, -2)
-    W = dR @ Rt if frame == "world" else Rt @ dR
+    W = dR @ Rt if frame in ("world", "space") else Rt @ dR
     return jnp.moveaxis(so3.vee(W), 0, -1)
 
 
@@ -91,7 +91,7 @@ def _rate_maps_both_frames(r):
     out = []
     for rep, seq, ext in BODY_CASES:
         x = r if rep != "quat" else rot.rotvec_to_quat(r)
-        for frame in ("world", "body"):
+        for frame in ("space", "body"):
             out.append((an.rate_map(x, rep, seq, extrinsic=ext, frame=frame),
                         _rotation_oracle(_params_to_matrix(rep, seq, ext), x, frame),
                         an.rate_map_inverse(x, rep, seq, extrinsic=ext, frame=frame)))
@@ -109,7 +109,7 @@ def test_rate_maps_both_frames_match_autodiff():
     out, qdots, rotvec_inverses = _rate_maps_both_frames(r)
     out = iter(out)
     for rep, seq, _ in BODY_CASES:
-        for frame in ("world", "body"):
+        for frame in ("space", "body"):
             E, want, Einv = next(out)
             np.testing.assert_allclose(E, want, atol=1e-12, err_msg=f"{rep} {seq} {frame}")
             k = an.num_params(rep)
@@ -362,6 +362,10 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match=r"params: expected shape \(\.\.\., 4\)"):
         an.rate_map(jnp.zeros(3), "quat")
     with pytest.raises(ValueError, match="frame"):
-        an.rate_map(jnp.zeros(3), "rotvec", frame="space")
+        an.rate_map(jnp.zeros(3), "rotvec", frame="local")
+    # The old spelling "world" still works for one release, with a DeprecationWarning.
+    with pytest.warns(DeprecationWarning, match="space"):
+        old = an.rate_map(jnp.ones(3), "rotvec", frame="world")
+    np.testing.assert_array_equal(old, an.rate_map(jnp.ones(3), "rotvec", frame="space"))
     with pytest.raises(ValueError, match="q: expected"):
         an.analytic_jacobian(robot, jnp.zeros(5), "tool")

@@ -193,9 +193,18 @@ def test_link_pose_matches_fk_and_skips_other_links():
     both = jaxkin.link_poses(TREE, q, ["r_hand", "l_hand"])
     np.testing.assert_allclose(both[:, 0], X[:, TREE.link_index("r_hand")])
     # Only the ancestors are traced: the left hand's program does not touch the right arm.
-    n_one = len(jax.make_jaxpr(lambda q: jaxkin.link_pose(TREE, q, "l_hand"))(q).eqns)
-    n_all = len(jax.make_jaxpr(lambda q: jaxkin.forward_kinematics(TREE, q))(q).eqns)
+    n_one = _count_eqns(jax.make_jaxpr(lambda q: jaxkin.link_pose(TREE, q, "l_hand"))(q).jaxpr)
+    n_all = _count_eqns(jax.make_jaxpr(lambda q: jaxkin.forward_kinematics(TREE, q))(q).jaxpr)
     assert n_one < 0.75 * n_all
+
+
+def _count_eqns(jaxpr) -> int:
+    """Equations of a jaxpr, counting those inside nested (jit) sub-jaxprs."""
+    n = 0
+    for eqn in jaxpr.eqns:
+        inner = eqn.params.get("jaxpr")
+        n += _count_eqns(getattr(inner, "jaxpr", inner)) if inner is not None else 1
+    return n
 
 
 def test_new_q_does_not_retrace():

@@ -77,7 +77,7 @@ def test_jacobian_dot_matches_finite_difference():
     rng = np.random.default_rng(3)
     q = jnp.asarray(rng.uniform(-2, 2, TREE.num_joints))
     qdot = jnp.asarray(rng.normal(size=TREE.num_joints))
-    Jd = jac.jacobian_dot(TREE, q, qdot, "l_hand", "space")
+    Jd = jac.jacobian_dot(TREE, q, "l_hand", qdot, "space")
     eps = 1e-6
     fd = (_closed(TREE, q + eps * qdot, "l_hand", "space")
           - _closed(TREE, q - eps * qdot, "l_hand", "space")) / (2 * eps)

@@ -24,13 +24,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.kinematics.fk import _link_transforms
-from jaxkin.kinematics.jacobian import _change_frame, _space_columns
+from jaxkin.kinematics import tree
 from jaxkin.lie import so3
 from jaxkin.model.robot import Robot
 
 
 def parse_links(robot: Robot, link) -> tuple[tuple[int, ...], bool]:
+    """(link indices, single): None means the robot's tip link."""
+    if link is None:
+        link = robot.tip_link
     if isinstance(link, str | int | np.integer):
         return (robot.link_index(link),), True
     if isinstance(link, Sequence) and len(link) > 0:
@@ -119,9 +121,7 @@ def _rt_mul(R_d: jax.Array, X: jax.Array) -> jax.Array:
 
 def poses(robot: Robot, q: jax.Array, links: tuple[int, ...]) -> jax.Array:
     """World poses (N, L, 3, 4) of `links` for q (N, n); robot already in q's dtype."""
-    world = _link_transforms(robot, q, list(links))
-    N = q.shape[0]
-    return jnp.stack([jnp.broadcast_to(world[i], (N, 3, 4)) for i in links], axis=1)
+    return tree.transforms(robot, q, links, rows=3)
 
 
 def residual(T: jax.Array, target: jax.Array) -> jax.Array:
@@ -135,16 +135,13 @@ def residual(T: jax.Array, target: jax.Array) -> jax.Array:
 
 def poses_and_space_jacobians(robot: Robot, q: jax.Array, links):
     """From one FK pass: poses (N, L, 3, 4) and space Jacobians (N, L, 6, n) of `links`."""
-    per_link = _space_columns(robot, q, list(links))
-    N = q.shape[0]
-    T = jnp.stack([jnp.broadcast_to(W, (N, 3, 4)) for W, _ in per_link], axis=1)
-    return T, jnp.stack([J for _, J in per_link], axis=1)
+    return tree.transforms_and_jacobians(robot, q, links, "space")
 
 
 def residual_and_jacobian(robot: Robot, q: jax.Array, target: jax.Array, links):
     """Residual (N, L, 6) and its Jacobian d r / d q (N, L, 6, n) at q (N, n)."""
-    T, J_s = poses_and_space_jacobians(robot, q, links)
-    J = _change_frame(J_s, T, "world_aligned")  # (N, L, 6, n): [w; origin velocity]
+    # (N, L, 6, n): [w; origin velocity]
+    T, J = tree.transforms_and_jacobians(robot, q, links, "world_aligned")
     r = residual(T, target)
     R_d = target[..., :3, :3]
     Jw = _rt_mul(R_d, J[..., :3, :])

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 
 from jaxkin.ik import _linalg
 from jaxkin.ik import _problem as P
-from jaxkin.kinematics.jacobian import _change_frame
+from jaxkin.kinematics import tree
 from jaxkin.lie import se3
 from jaxkin.model.robot import Robot
 
@@ -74,13 +74,10 @@ def _evaluate(robot, q, target, links, method):
         r, J = P.residual_and_jacobian(robot, q, target, links)
         return _Eval(r, J, r)
     # Newton-Raphson, MR 6.2: body twist V_b = log(T_sb^-1 T_sd) and the body Jacobian J_b.
-    T, J_s = P.poses_and_space_jacobians(robot, q, links)
-    J_b = _change_frame(J_s, T, "body")
-    bottom = jnp.broadcast_to(jnp.array([0, 0, 0, 1], q.dtype), (*T.shape[:2], 1, 4))
-    T4 = jnp.concatenate([T, bottom], axis=-2)
+    T4, J_b = tree.transforms_and_jacobians(robot, q, links, "body", rows=4)
     V_b = se3.log(se3.inverse(T4) @ target)
     # The step drives V_b to zero: d(-V_b)/dq ~ J_b near the target, so the error is -V_b.
-    return _Eval(P.residual(T, target), J_b, -V_b)
+    return _Eval(P.residual(T4[..., :3, :], target), J_b, -V_b)
 
 
 def _converged(r, weights, pos_tol, rot_tol):

@@ -198,7 +198,7 @@ def _solve(robot, target, weights, q0, key, pool, *, links, method, restarts, po
 def solve_ik(
     robot: Robot,
     target,
-    link,
+    link=None,
     *,
     key: jax.Array | None = None,
     q0=None,
@@ -223,7 +223,7 @@ def solve_ik(
             for a list of L links. Must be rigid transforms (checked when concrete; a
             ValueError names the first bad one).
         link: a link name/index, or a list of them (several links with their own targets,
-            e.g. both hands of a humanoid).
+            e.g. both hands of a humanoid); default the robot's tip link (`Robot.tip_link`).
         key: PRNG key for the random seeds and re-seeds (default PRNGKey(0)).
         q0: (..., num_joints) or (num_joints,) initial guess, used as the first seed.
         restarts: seeds per target solved side by side; the best is kept.

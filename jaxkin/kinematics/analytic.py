@@ -58,12 +58,14 @@ References:
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 from jax.scipy.linalg import solve_triangular
 
-from jaxkin.kinematics.fk import _pack, _prepare, link_pose
-from jaxkin.kinematics.jacobian import _change_frame, _space_columns
+from jaxkin.kinematics import tree
+from jaxkin.kinematics.fk import link_pose
 from jaxkin.lie import rotations, so3
 from jaxkin.lie._numerics import as_float, check_trailing
 from jaxkin.lie.rotations import _axis_matrix, _parse_seq
@@ -83,7 +85,9 @@ __all__ = [
 #: Accepted values of `representation`.
 REPRESENTATIONS = ("euler", "rotvec", "quat")
 
-_FRAMES = ("world", "body")
+_FRAMES = ("space", "body", "world_aligned")
+"""Frames of omega in the rate maps: "space" and "world_aligned" are the same here (world
+coordinates), "body" the link frame; "world" is the deprecated spelling of "space"."""
 
 
 def _check_representation(representation: str) -> str:
@@ -96,9 +100,14 @@ def _check_representation(representation: str) -> str:
 
 
 def _check_frame(frame: str) -> str:
+    """"space" (omega in world coordinates) or "body"."""
+    if frame == "space":
+        warnings.warn('frame="world" is deprecated; use "space" (or "world_aligned")',
+                      DeprecationWarning, stacklevel=3)
+        return "space"
     if frame not in _FRAMES:
         raise ValueError(f"frame: expected one of {_FRAMES}, got {frame!r}")
-    return frame
+    return "body" if frame == "body" else "space"
 
 
 def num_params(representation: str) -> int:
@@ -176,7 +185,7 @@ def _quat_blocks(qt: jax.Array):
 
 def rate_map(
     params: jax.Array, representation: str = "euler", seq: str = "ZYX", *,
-    extrinsic: bool | None = None, frame: str = "world",
+    extrinsic: bool | None = None, frame: str = "space",
 ) -> jax.Array:
     """Rate map E(phi) with omega = E(phi) phi_dot (MR 5.1.5; Handbook 1.8).
 
@@ -189,7 +198,8 @@ def rate_map(
         representation: "euler", "rotvec" or "quat".
         seq: Euler sequence, one of `rotations.EULER_SEQUENCES` (only for "euler").
         extrinsic: overrides the case rule of `seq`.
-        frame: "world" (omega in world coordinates, the geometric Jacobian's) or "body"
+        frame: "space" (omega in world coordinates, the geometric Jacobian's; also
+            "world_aligned") or "body"
             (omega in the rotated frame: E_body = R^T E_world).
     Returns:
         (..., 3, k) rate maps, dtype of `params`. Singular at gimbal lock (Euler) and at
@@ -197,14 +207,14 @@ def rate_map(
     Raises:
         ValueError: unknown representation, sequence or frame; wrong trailing shape.
     """
-    _check_frame(frame)
+    frame = _check_frame(frame)
     params = _check_params(params, _check_representation(representation))
     if representation == "quat":
         _, v, wI, V = _quat_blocks(params)
-        sign = 1.0 if frame == "world" else -1.0
+        sign = 1.0 if frame == "space" else -1.0
         return 2.0 * jnp.concatenate([-v[..., :, None], wI + sign * V], axis=-1)
     if representation == "rotvec":
-        return so3.left_jacobian(params) if frame == "world" else so3.right_jacobian(params)
+        return so3.left_jacobian(params) if frame == "space" else so3.right_jacobian(params)
     E = _euler_rate_map(params, seq, extrinsic)
     if frame == "body":
         R = rotations.euler_to_matrix(params, seq, extrinsic=extrinsic)
@@ -214,7 +224,7 @@ def rate_map(
 
 def rate_map_inverse(
     params: jax.Array, representation: str = "euler", seq: str = "ZYX", *,
-    extrinsic: bool | None = None, frame: str = "world", damping: float | None = None,
+    extrinsic: bool | None = None, frame: str = "space", damping: float | None = None,
 ) -> jax.Array:
     """Inverse rate map with phi_dot = E^-1(phi) omega; finite at every singularity.
 
@@ -231,17 +241,17 @@ def rate_map_inverse(
         representation: "euler", "rotvec" or "quat".
         seq: Euler sequence (only for "euler").
         extrinsic: overrides the case rule of `seq`.
-        frame: "world" or "body", the frame of omega.
+        frame: "space" (or "world_aligned": world coordinates) or "body", the frame of omega.
         damping: delta; default sqrt(eps) of the dtype (1.5e-8 in float64, 3.5e-4 in
             float32). 0 gives the plain inverse (inf/NaN at an exact singularity).
     Returns:
         (..., k, 3) inverse rate maps, dtype of `params`.
     """
-    _check_frame(frame)
+    frame = _check_frame(frame)
     params = _check_params(params, _check_representation(representation))
     if representation == "quat":
         _, v, wI, V = _quat_blocks(params)
-        sign = -1.0 if frame == "world" else 1.0
+        sign = -1.0 if frame == "space" else 1.0
         return 0.5 * jnp.concatenate([-v[..., None, :], wI + sign * V], axis=-2)
     E = rate_map(params, representation, seq, extrinsic=extrinsic, frame=frame)
     delta = jnp.asarray(float(jnp.finfo(E.dtype).eps) ** 0.5 if damping is None else damping,
@@ -276,10 +286,8 @@ def analytic_pose(
 def _pose_and_jacobian(robot: Robot, q: jax.Array, link: str | int):
     """T_world_link (..., 4, 4) and its world-aligned Jacobian (..., 6, n) from one FK pass."""
     idx = robot.link_index(link)
-    robot_c, qb, batch = _prepare(robot, q)
-    ((world, Js),) = _space_columns(robot_c, qb, [idx])
-    T = _pack([world], qb.shape[0], qb.dtype)[:, 0]
-    J = _change_frame(Js, T, "world_aligned")
+    robot_c, qb, batch = tree.prepare(robot, q)
+    T, J = tree.transforms_and_jacobians(robot_c, qb, [idx], "world_aligned", rows=4)
     return T.reshape(*batch, 4, 4), J.reshape(*batch, 6, robot.num_joints)
 
 

@@ -22,7 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.lie import se3, so3
+from jaxkin.lie import se3
+from jaxkin.model import joints as joint_table
 from jaxkin.model.dh import _parse_joint_types
 from jaxkin.model.robot import Robot, RobotBuilder
 
@@ -32,7 +33,8 @@ __all__ = ["from_poe", "to_poe", "poe_coordinates"]
 _UNIT_TOL = 1e-6
 _PITCH_TOL = 1e-9
 
-_SCREW_KINDS = ("revolute", "continuous", "prismatic", "helical")
+# 1-DOF screw joints (the joint table's kinds with a `screw`, fixed excepted).
+_SCREW_KINDS = tuple(k for k in joint_table.KINDS if k in joint_table.LEVEL_KINDS and k != "fixed")
 
 
 def _adjoint_np(T: np.ndarray) -> np.ndarray:
@@ -223,7 +225,7 @@ def from_poe(
 
 def _serial_joints(robot: Robot, link, base_link) -> list[int]:
     """Joint indices from `base_link` down to `link`, checked to be PoE-representable."""
-    tip = robot.link_index(robot.num_links - 1 if link is None else link)
+    tip = robot.link_index(robot.tip_link if link is None else link)
     base = 0 if base_link is None else robot.link_index(base_link)
     path = robot.ancestors(tip)
     if base not in path:
@@ -277,7 +279,7 @@ def to_poe(
 
     Args:
         robot: any `Robot`.
-        link: the tip link (default: the last link).
+        link: the tip link (default: `Robot.tip_link`).
         base_link: the frame the screws and M are expressed in (default: the root). It must
             be an ancestor of `link`.
         body: return body-frame screws B_i = Ad_{M^-1} S_i (MR eq. 4.16) instead.
@@ -294,27 +296,15 @@ def to_poe(
     """
     joints = _serial_joints(robot, link, base_link)
     dtype = robot.dtype
-    zero3 = jnp.zeros(3, dtype)
-    eye3 = jnp.eye(3, dtype=dtype)
     T = jnp.eye(4, dtype=dtype)
     rows = []
     for j in joints:
         info = robot.joints[j]
         A = T @ robot.T_parent_joint[j]
         if info.kind != "fixed":
-            a = robot.axis[j]
-            off = robot.q_offset[j]
-            if info.kind in ("revolute", "continuous"):
-                local = jnp.concatenate([a, zero3])
-                motion = se3.from_rotation_translation(so3.exp(a * off), zero3)
-            elif info.kind == "prismatic":
-                local = jnp.concatenate([zero3, a])
-                motion = se3.from_rotation_translation(eye3, a * off)
-            else:  # helical: Rot(a, theta) Trans(h theta a)
-                h = robot.pitch[j]
-                local = jnp.concatenate([a, h * a])
-                motion = se3.from_rotation_translation(so3.exp(a * off), (h * off) * a)
-            rows.append(se3.adjoint(A) @ local)
+            # The joint table's motion and twist at the home value (the offset).
+            motion, local = joint_table.evaluate(robot, j, (robot.q_offset[j],))
+            rows.append(se3.adjoint(A) @ local[0])
             A = A @ motion
         if info.has_post:
             A = A @ robot.T_joint_child[j]

@@ -2,7 +2,8 @@
 
 A robot is a tree of links joined by joints (`jaxkin.model.joints`). Each non-root link has
 exactly one parent joint; link 0 is the root (base) and links are stored in depth-first
-topological order (every parent before its children, each serial branch contiguous), so FK is one pass in storage order.
+topological order (every parent before its children, each serial branch contiguous), so FK
+is one pass in storage order.
 
 Topology (names, parents, joint kinds, which q entries drive which joint) is static pytree
 metadata: hashable, part of the treedef, never traced. Geometry (placements, axes, pitches,
@@ -24,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin.model.joints import (
+    AXIS_CODED_KINDS,
     JOINT_DOF,
     SCALAR_KINDS,
     UNBOUNDED_KINDS,
@@ -101,7 +103,7 @@ _LEAVES = (
     "velocity_limit",
     "effort_limit",
 )
-_META = ("name", "link_names", "joint_names", "joints", "link_parent", "link_joint")
+_META = ("name", "link_names", "joint_names", "joints", "link_parent", "link_joint", "tip")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,6 +119,8 @@ class Robot:
             ``joints[j].child``).
         link_parent: parent link index per link (-1 for the root).
         link_joint: index into `joints` of the joint above each link (-1 for the root).
+        tip: index of the default tip (end-effector) link, used wherever a link is optional
+            (`link_pose`, `jacobian`, `solve_ik`, ...); see `tip_link`.
 
     Leaves (float arrays; n_j = number of joints including fixed ones):
         T_parent_joint: (n_j, 4, 4) joint placement in the parent link frame.
@@ -149,6 +153,7 @@ class Robot:
     upper: jax.Array
     velocity_limit: jax.Array
     effort_limit: jax.Array
+    tip: int = -1
 
     # ---- sizes -------------------------------------------------------------------------
     @property
@@ -159,11 +164,6 @@ class Robot:
     @property
     def num_links(self) -> int:
         return len(self.link_names)
-
-    @property
-    def parent(self) -> tuple[int, ...]:
-        """Parent link index of each link (-1 for the root)."""
-        return self.link_parent
 
     @property
     def dtype(self):
@@ -187,6 +187,17 @@ class Robot:
     @property
     def root_link(self) -> str:
         return self.link_names[0]
+
+    @property
+    def tip_link(self) -> str:
+        """The default tip (end-effector) link: set by the constructor that built the robot
+        (bundled robots: their flange or tool point; `load_urdf`: the deepest link of the
+        longest chain unless told; `from_dh`/`from_poe`: the last link), or by `with_tip`."""
+        return self.link_names[self.tip if self.tip >= 0 else default_tip(self)]
+
+    def with_tip(self, link: str | int) -> Robot:
+        """The same robot with another default tip link."""
+        return dataclasses.replace(self, tip=self.link_index(link))
 
     # ---- lookups -----------------------------------------------------------------------
     def link_index(self, link: str | int) -> int:
@@ -271,6 +282,18 @@ class Robot:
 
 
 jax.tree_util.register_dataclass(Robot, data_fields=list(_LEAVES), meta_fields=list(_META))
+
+
+def default_tip(robot: Robot) -> int:
+    """The deepest link of the longest chain: most moving joints from the root, then most
+    links, then the first in storage order."""
+    best, key = 0, (-1, -1)
+    for i in range(robot.num_links):
+        chain = robot.ancestors(i)
+        moving = sum(robot.joints[robot.link_joint[k]].kind != "fixed" for k in chain[1:])
+        if (moving, len(chain)) > key:
+            best, key = i, (moving, len(chain))
+    return best
 
 
 def _as_transform(T, where: str) -> np.ndarray:
@@ -456,8 +479,14 @@ class RobotBuilder:
         self.add_link(parent)
         self.add_link(child)
 
-    def build(self, dtype=None) -> Robot:
-        """Validate the tree and emit a `Robot` with leaves of `dtype` (default float)."""
+    def build(self, dtype=None, tip: str | None = None) -> Robot:
+        """Validate the tree and emit a `Robot` with leaves of `dtype` (default float).
+
+        Args:
+            dtype: float dtype of the leaves.
+            tip: the default tip link (`Robot.tip_link`); default the deepest link of the
+                longest chain (`default_tip`).
+        """
         src = f"{self.source}: " if self.source else ""
         children = {j.child for j in self._joints}
         roots = [link for link in self._links if link not in children]
@@ -532,7 +561,7 @@ class RobotBuilder:
                 s, o = float(mult), float(off) + j.offset
                 if not (np.isfinite(s) and np.isfinite(o)):
                     raise ValueError(f"{where}: mimic multiplier/offset must be finite")
-            code = axis_code(j.axis) if j.kind in ("revolute", "continuous", "prismatic") else ""
+            code = axis_code(j.axis) if j.kind in AXIS_CODED_KINDS else ""
             infos.append(
                 JointInfo(
                     name=j.name,
@@ -561,7 +590,7 @@ class RobotBuilder:
             return jnp.asarray(a, dtype=dtype)
 
         eye = np.eye(4)
-        return Robot(
+        robot = Robot(
             name=self.name,
             link_names=tuple(order),
             joint_names=tuple(coord_names),
@@ -584,3 +613,9 @@ class RobotBuilder:
             velocity_limit=arr(vel, (len(coord_names),)),
             effort_limit=arr(eff, (len(coord_names),)),
         )
+        if tip is None:
+            return dataclasses.replace(robot, tip=default_tip(robot))
+        if tip not in link_idx:
+            raise ValueError(f"{src}tip link {tip!r} is not a link; closest: "
+                             f"{closest_names(tip, order)}")
+        return dataclasses.replace(robot, tip=link_idx[tip])

@@ -249,7 +249,7 @@ def _resolve_mimic(joint, by_name: dict, label: str) -> tuple[str, float, float]
     return current.name, mult, off
 
 
-def _convert(urdf, label: str, dtype, root: str | None) -> Robot:
+def _convert(urdf, label: str, dtype, root: str | None, tip: str | None = None) -> Robot:
     model = urdf.robot
     links = [link.name for link in model.links]
     if len(set(links)) != len(links):
@@ -359,10 +359,10 @@ def _convert(urdf, label: str, dtype, root: str | None) -> Robot:
             axis=None if kind == "fixed" else (0.0, 0.0, 1.0) if kind == "free" else axis,
             **kwargs,
         )
-    return builder.build(dtype)
+    return builder.build(dtype, tip=tip)
 
 
-def load_urdf(source, *, dtype=None, root: str | None = None) -> Robot:
+def load_urdf(source, *, dtype=None, root: str | None = None, tip: str | None = None) -> Robot:
     """Load a URDF into a `Robot`.
 
     Every ``<link>`` becomes a link (fixed-joint children included, so their frames can be
@@ -373,6 +373,8 @@ def load_urdf(source, *, dtype=None, root: str | None = None) -> Robot:
         source: a path (``str`` or ``pathlib.Path``), the URDF XML text (a ``str`` starting
             with ``<``, or ``bytes``), or a ``yourdfpy.URDF``.
         dtype: float dtype of the robot's leaves (default: JAX's default float).
+        tip: the default tip link (`Robot.tip_link`); default the deepest link of the
+            longest chain (most moving joints from the root).
         root: optional link to use as the root; only the subtree below it is loaded (its
             parent joint and everything outside are dropped). Default: the URDF's unique root.
     Returns:
@@ -392,7 +394,7 @@ def load_urdf(source, *, dtype=None, root: str | None = None) -> Robot:
     if data is not None:
         _check_xml(data, label)
         urdf = _parse(data, label)
-    return _convert(urdf, label, dtype, root)
+    return _convert(urdf, label, dtype, root, tip)
 
 
 # ------------------------------------------------------------------------------------------------

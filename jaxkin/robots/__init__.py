@@ -25,6 +25,7 @@ they publish them.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -49,6 +50,18 @@ __all__ = [
 
 _DEG = np.pi / 180.0
 _INCH = 0.0254
+
+
+def _tipped(constructor):
+    """Give the built robot its registered end effector as its default tip link."""
+
+    @functools.wraps(constructor)
+    def build(*args, **kwargs) -> Robot:
+        robot = constructor(*args, **kwargs)
+        link = END_EFFECTOR.get(robot.name)
+        return robot.with_tip(link) if link in robot.link_names else robot
+
+    return build
 
 
 def _rz(t: float) -> np.ndarray:
@@ -81,6 +94,7 @@ def _tr(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
 # ---- Universal Robots UR5 -------------------------------------------------------------------
 
 
+@_tipped
 def ur5(dtype=None) -> Robot:
     """Universal Robots UR5 as a space-frame product of exponentials.
 
@@ -138,6 +152,7 @@ _PANDA_TAU_MAX = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 _PANDA_TCP_Z = 0.1034
 
 
+@_tipped
 def panda(hand: bool = True, dtype=None) -> Robot:
     """Franka Emika Panda (FER) arm from Franka's modified DH table, with the Franka Hand.
 
@@ -189,6 +204,7 @@ def panda(hand: bool = True, dtype=None) -> Robot:
 # ---- Unimation PUMA 560 ---------------------------------------------------------------------
 
 
+@_tipped
 def puma560(dtype=None) -> Robot:
     """Unimation PUMA 560, standard DH.
 
@@ -219,6 +235,7 @@ def puma560(dtype=None) -> Robot:
 # ---- Stanford (Scheinman) arm ---------------------------------------------------------------
 
 
+@_tipped
 def stanford_arm(dtype=None) -> Robot:
     """Stanford (Scheinman) arm: RRP with a spherical wrist, standard DH.
 
@@ -248,6 +265,7 @@ def stanford_arm(dtype=None) -> Robot:
 # ---- KUKA LBR iiwa 14 R820 ------------------------------------------------------------------
 
 
+@_tipped
 def iiwa14(dtype=None) -> Robot:
     """KUKA LBR iiwa 14 R820, modified DH, frame 7 at the flange.
 
@@ -285,6 +303,7 @@ def iiwa14(dtype=None) -> Robot:
 # ---- Textbook and synthetic models ----------------------------------------------------------
 
 
+@_tipped
 def planar_3r(l1: float = 1.0, l2: float = 1.0, l3: float = 1.0, dtype=None) -> Robot:
     """Planar 3R arm in the x-y plane, standard DH with a = (l1, l2, l3), alpha = d = 0.
 
@@ -302,6 +321,7 @@ def planar_3r(l1: float = 1.0, l2: float = 1.0, l3: float = 1.0, dtype=None) -> 
     )
 
 
+@_tipped
 def two_arm_torso(dtype=None) -> Robot:
     """A small synthetic branching tree (not a real robot) for tests and examples.
 
@@ -393,23 +413,14 @@ def get(name: str, **kwargs) -> Robot:
 
 
 def end_effector(robot: Robot | str) -> str:
-    """The default end-effector link of a bundled robot, given its name or the `Robot`.
+    """The default end-effector link of a bundled robot by name, or `Robot.tip_link`.
 
-    For a `Robot` whose registry end effector is missing (e.g. ``panda(hand=False)``), a
-    serial robot falls back to its last link (the flange).
+    Kept for existing callers: every `Robot` now carries its tip link (bundled constructors set
+    the registered one; ``panda(hand=False)`` gets its flange, the deepest link).
 
     Raises:
-        KeyError: for an unknown name, or a robot that is neither bundled nor serial.
+        KeyError: for an unknown robot name.
     """
     if isinstance(robot, str):
         return _lookup(robot, END_EFFECTOR)
-    link = END_EFFECTOR.get(robot.name)
-    if link is not None and link in robot.link_names:
-        return link
-    serial = all(sum(p == i for p in robot.link_parent) <= 1 for i in range(robot.num_links))
-    if serial:
-        return robot.link_names[-1]
-    raise KeyError(
-        f"robot {robot.name!r} has no registered end effector and is a tree; name the link "
-        f"(one of {list(robot.link_names)})"
-    )
+    return robot.tip_link
