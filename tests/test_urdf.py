@@ -85,8 +85,32 @@ def random_q(robot, rng: np.random.Generator, n: int = N_Q) -> np.ndarray:
     return q
 
 
-def _pin_q(model, robot, q: np.ndarray) -> np.ndarray:
-    """Our q (num_joints,) as Pinocchio's q (model.nq,), matched by joint name."""
+def _xml_mimics(xml: str) -> dict[str, tuple[str, float, float]]:
+    """{joint: (target, multiplier, offset)} for the <mimic> elements of non-fixed joints that
+    name an existing joint, read from the XML (what a mimic-aware parser honours)."""
+    joints = {el.get("name"): el for el in ET.fromstring(xml).findall("joint")}
+    out = {}
+    for name, el in joints.items():
+        m = el.find("mimic")
+        if m is not None and el.get("type") != "fixed" and m.get("joint") in joints:
+            out[name] = (m.get("joint"), float(m.get("multiplier", 1.0)),
+                         float(m.get("offset", 0.0)))
+    return out
+
+
+def _pin_q(model, robot, q: np.ndarray, mimics: dict | None = None) -> np.ndarray:
+    """Our q (num_joints,) as Pinocchio's q (model.nq,), matched by joint name.
+
+    `mimics` (from `_xml_mimics`) is for a model built with mimic=False, where Pinocchio
+    gives every mimic joint its own coordinate: it is set to multiplier * q_target + offset.
+    """
+
+    def scalar(name):
+        if mimics and name in mimics:
+            target, mult, off = mimics[name]
+            return mult * scalar(target) + off
+        return q[robot.joint_index(name)]
+
     out = np.full(model.nq, np.nan)
     for jid in range(1, model.njoints):
         name = model.names[jid]
@@ -101,24 +125,30 @@ def _pin_q(model, robot, q: np.ndarray) -> np.ndarray:
             x, y, t = q[[robot.joint_index(f"{name}:{s}") for s in ("x", "y", "theta")]]
             out[i0 : i0 + 4] = [x, y, math.cos(t), math.sin(t)]
         elif "Unbounded" in short or short.startswith("JointModelRUB"):
-            t = q[robot.joint_index(name)]
+            t = scalar(name)
             out[i0 : i0 + 2] = [math.cos(t), math.sin(t)]
         else:
             assert nq == 1, short
-            out[i0] = q[robot.joint_index(name)]
+            out[i0] = scalar(name)
     assert not np.isnan(out).any(), "a Pinocchio coordinate was not set"
     return out
 
 
-def pin_poses(xml: str, robot, qs: np.ndarray) -> dict[str, np.ndarray]:
-    """Pinocchio's world pose of every link of `robot`: {link: (n, 4, 4)}."""
-    model = pin.buildModelFromXML(xml, mimic=True)
+def pin_poses(xml: str, robot, qs: np.ndarray, mimic: bool = True) -> dict[str, np.ndarray]:
+    """Pinocchio's world pose of every link of `robot`: {link: (n, 4, 4)}.
+
+    mimic=False builds Pinocchio's model without mimic joints (for files whose mimic joints
+    Pinocchio 3 refuses, e.g. one mimicking a joint later in its traversal): their
+    coordinates are then set from the XML's <mimic> elements.
+    """
+    model = pin.buildModelFromXML(xml, mimic=mimic)
+    mimics = None if mimic else _xml_mimics(xml)
     data = model.createData()
     fids = {link: model.getFrameId(link, pin.BODY) for link in robot.link_names}
     assert all(f < len(model.frames) for f in fids.values())
     out = {link: np.zeros((len(qs), 4, 4)) for link in robot.link_names}
     for k, q in enumerate(qs):
-        pin.forwardKinematics(model, data, _pin_q(model, robot, q))
+        pin.forwardKinematics(model, data, _pin_q(model, robot, q, mimics))
         pin.updateFramePlacements(model, data)
         for link, fid in fids.items():
             out[link][k] = data.oMf[fid].homogeneous
@@ -653,11 +683,21 @@ BAD_FIXTURES = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(BAD_FIXTURES))
-def test_bad_fixture(name):
+# Files Pinocchio loads with a repair: errors only with strict=True (warnings otherwise, see
+# test_urdf_wild.py). Every other bad input raises in both modes.
+REPAIRED = {"mimic_missing.urdf", "mimic_missing"}
+
+
+def _modes(cases) -> list:
+    return [(c, strict) for c in sorted(cases) for strict in (False, True)
+            if strict or c not in REPAIRED]
+
+
+@pytest.mark.parametrize(("name", "strict"), _modes(BAD_FIXTURES))
+def test_bad_fixture(name, strict):
     path = BAD / name
     with pytest.raises(ValueError) as info:
-        load_urdf(path)
+        load_urdf(path, strict=strict)
     msg = str(info.value)
     assert str(path) in msg
     for part in BAD_FIXTURES[name]:
@@ -691,7 +731,8 @@ BAD_STRINGS = {
     "missing_parent_link": (_one_joint(LIMIT).replace('parent link="base"',
                                                       'parent link="bsae"'),
                             ["parent link 'bsae'", "'base'"]),
-    "mimic_missing": (_one_joint(f'{LIMIT}<mimic joint="jj"/>'), ["'jj'", "does not exist"]),
+    "mimic_missing": (_one_joint(f'{LIMIT}<mimic joint="jj"/>'), ["'jj'", "does not exist",
+                                                                   "strict=True"]),
     "mimic_cycle": (_one_joint(f'{LIMIT}<mimic joint="k"/>', extra="""<link name="t2"/>
       <joint name="k" type="revolute"><parent link="base"/><child link="t2"/>
       <limit lower="-1" upper="1" effort="1" velocity="1"/><mimic joint="j"/></joint>"""),
@@ -712,11 +753,11 @@ BAD_STRINGS = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(BAD_STRINGS))
-def test_bad_string(case):
+@pytest.mark.parametrize(("case", "strict"), _modes(BAD_STRINGS))
+def test_bad_string(case, strict):
     xml, parts = BAD_STRINGS[case]
     with pytest.raises(ValueError) as info:
-        load_urdf(xml)
+        load_urdf(xml, strict=strict)
     msg = str(info.value)
     assert msg.startswith("<string>"), msg
     for part in parts:

@@ -267,6 +267,11 @@ def solve_ik(
     if int(restarts) < 1:
         raise ValueError(f"restarts: expected >= 1, got {restarts}")
     robot_c, links, single, tgt, w, q0b, batch = P.prepare(robot, target, link, weights, q0)
+    if tgt.shape[0] == 0:  # an empty batch of targets: empty results, as FK does
+        empty = jnp.zeros(batch if single else (*batch, len(links)), tgt.dtype)
+        return IKResult(q=jnp.zeros((*batch, robot.num_joints), tgt.dtype),
+                        success=jnp.zeros(batch, bool), position_error=empty,
+                        rotation_error=empty, iterations=jnp.zeros(batch, jnp.int32))
     if max_iters is None:
         max_iters = 1000 if method == "gradient" else 100
     if attempt_iters is None:

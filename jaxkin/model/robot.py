@@ -191,6 +191,8 @@ class Robot:
     # ---- lookups -----------------------------------------------------------------------
     def link_index(self, link: str | int) -> int:
         """Index of a link by name (or a checked integer index); KeyError lists close names."""
+        if isinstance(link, bool | np.bool_):
+            raise TypeError(f"link: expected a link name or an int index, got {link!r} (a bool)")
         if isinstance(link, int | np.integer):
             if not -self.num_links <= int(link) < self.num_links:
                 raise KeyError(f"link index {link} out of range for {self.num_links} links")
@@ -322,6 +324,7 @@ class _JointSpec:
     effort: list[float]
     mimic: tuple[str, float, float] | None
     offset: float
+    coordinates: tuple[str, ...] | None = None
 
 
 class RobotBuilder:
@@ -372,6 +375,7 @@ class RobotBuilder:
         effort=None,
         mimic: tuple[str, float, float] | None = None,
         offset: float = 0.0,
+        coordinates: Sequence[str] | None = None,
     ) -> None:
         """Add a joint moving `child` relative to `parent`.
 
@@ -390,6 +394,9 @@ class RobotBuilder:
                 (default: unbounded / inf; continuous joints are always unbounded).
             mimic: (driving joint name, multiplier, offset) for a mimic joint.
             offset: constant added to a 1-DOF joint's coordinate (e.g. DH theta offset).
+            coordinates: names of the joint's entries of q (default
+                `jaxkin.model.joints.coordinate_names`: the joint's name for 1-DOF joints,
+                ``"<joint>:<coordinate>"`` for multi-DOF ones).
         """
         where = self._where(name)
         check_kind(kind, where)
@@ -418,6 +425,12 @@ class RobotBuilder:
                 raise ValueError(f"{where}: rolling radii must be finite with r_child > 0")
         if mimic is not None and kind not in SCALAR_KINDS:
             raise ValueError(f"{where}: only 1-DOF joints can mimic, not {kind!r}")
+        if coordinates is not None:
+            coordinates = tuple(str(c) for c in coordinates)
+            if len(coordinates) != dof or mimic is not None:
+                raise ValueError(f"{where}: coordinates: expected {dof} names for a {kind} "
+                                 f"joint{' (none for a mimic joint)' if mimic else ''}, "
+                                 f"got {coordinates}")
 
         def per_coordinate(v, default, what):
             if v is None:
@@ -451,6 +464,7 @@ class RobotBuilder:
                 effort=per_coordinate(effort, np.inf, "effort limit"),
                 mimic=mimic,
                 offset=float(offset),
+                coordinates=coordinates,
             )
         )
         self.add_link(parent)
@@ -498,10 +512,19 @@ class RobotBuilder:
         vel: list[float] = []
         eff: list[float] = []
         q_index: dict[str, tuple[int, ...]] = {}
+        owner: dict[str, str] = {}
         for j in joint_order:
             if j.mimic is not None:
                 continue
-            names = coordinate_names(j.name, j.kind)
+            names = j.coordinates or coordinate_names(j.name, j.kind)
+            for c in names:
+                if c in owner:
+                    raise ValueError(
+                        f"{src}coordinate name {c!r} is given by joint {owner[c]!r} and by "
+                        f"joint {j.name!r}; q names must be unique (rename one joint, or pass "
+                        "coordinates= to add_joint)"
+                    )
+                owner[c] = j.name
             q_index[j.name] = tuple(range(len(coord_names), len(coord_names) + len(names)))
             coord_names.extend(names)
             lower.extend(j.lower)

@@ -21,10 +21,13 @@ planar      planar      axis = plane normal; q = (x, y, theta)
 Effort and velocity default to inf when missing, and a limit of magnitude
 ``numpy.finfo(float64).max`` (what `to_urdf` writes for an unbounded limit) reads as inf.
 
-yourdfpy is used only as the parser (no meshes and no scene graph are ever loaded, so mesh
-files need not exist). What it accepts silently (broken XML, which it recovers, malformed or
-non-finite numbers, unknown joint types, missing links) is checked here first, on the raw XML
-with `xml.etree`, and every error names the file (or ``"<string>"``) and the joint or link.
+The raw XML is read first here, as urdfdom (ROS, Pinocchio) reads it: expat without namespace
+processing, as TinyXML does, so prefixes are plain names. What yourdfpy accepts silently
+(broken XML, which it recovers, malformed or non-finite numbers, unknown joint types, missing
+links) is checked on that tree, and every error names the file (or ``"<string>"``) and the
+joint or link. yourdfpy then parses only the links' names and the joints' kinematic elements,
+so geometry, meshes, inertia and vendor extensions are never read and mesh files need not
+exist. The repairs `load_urdf` makes to load files as urdfdom does are listed there.
 """
 
 from __future__ import annotations
@@ -33,11 +36,15 @@ import io
 import math
 import os
 import pathlib
+import re
+import warnings
 import xml.etree.ElementTree as ET
+import xml.parsers.expat as expat
 
 import numpy as np
 import yourdfpy
 
+from jaxkin.model.joints import COORDINATE_SUFFIXES, JOINT_DOF
 from jaxkin.model.robot import Robot, RobotBuilder, _perpendicular, closest_names
 
 __all__ = ["load_urdf", "to_urdf"]
@@ -62,6 +69,31 @@ _FLOAT_MAX = float(np.finfo(np.float64).max)
 # ------------------------------------------------------------------------------------------------
 
 
+class _Repairs:
+    """What `load_urdf` changed to load a file as Pinocchio and ROS do.
+
+    Each repair is one sentence naming the file, the joint or link and what was done. With
+    ``strict=True`` the first one raises ValueError with the same words; otherwise they are
+    collected and `emit` issues one UserWarning each (at the caller of `load_urdf`).
+    """
+
+    def __init__(self, label: str, strict: bool) -> None:
+        self.label = label
+        self.strict = strict
+        self.messages: list[str] = []
+
+    def __call__(self, what: str) -> None:
+        msg = f"{self.label}: {what}"
+        if self.strict:
+            raise ValueError(f"{msg} [strict=True: not repaired]")
+        if msg not in self.messages:
+            self.messages.append(msg)
+
+    def emit(self, stacklevel: int) -> None:
+        for msg in self.messages:
+            warnings.warn(msg, UserWarning, stacklevel=stacklevel + 1)
+
+
 def _read_source(source) -> tuple[bytes | None, object | None, str]:
     """(xml bytes or None, yourdfpy.URDF or None, label used in error messages)."""
     if isinstance(source, yourdfpy.URDF):
@@ -69,12 +101,19 @@ def _read_source(source) -> tuple[bytes | None, object | None, str]:
         return None, source, f"<yourdfpy.URDF {name!r}>"
     if isinstance(source, bytes):
         return source, None, "<string>"
+    if isinstance(source, str) and not source.strip():
+        raise ValueError(
+            "load_urdf: source is an empty string; expected a URDF path or the XML text"
+        )
     if isinstance(source, str) and source.lstrip("\ufeff \t\r\n").startswith("<"):
-        return source.encode("utf-8"), None, "<string>"
+        # A triple-quoted literal often starts with a newline: not a repair worth a warning.
+        return source.lstrip("\ufeff \t\r\n").encode("utf-8"), None, "<string>"
     if isinstance(source, str | os.PathLike):
         path = pathlib.Path(source)
+        shown = str(path) if len(str(path)) < 200 else str(path)[:200] + "..."
+        if path.is_dir():
+            raise IsADirectoryError(f"URDF path {shown!r} is a directory, not a URDF file")
         if not path.is_file():
-            shown = str(path) if len(str(path)) < 200 else str(path)[:200] + "..."
             raise FileNotFoundError(
                 f"URDF file {shown!r} does not exist (XML text must start with '<')"
             )
@@ -85,13 +124,22 @@ def _read_source(source) -> tuple[bytes | None, object | None, str]:
     )
 
 
+# A decimal number as urdfdom reads it (std::istringstream in the C locale): ASCII digits only,
+# so '1_0' (Python's digit grouping) and fullwidth digits are refused. inf and nan are accepted
+# here only to be reported as non-finite.
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|infinity|nan)",
+                     re.ASCII | re.IGNORECASE)
+
+
 def _floats(text: str | None, n: int, where: str, default: str) -> list[float]:
     """Parse `n` whitespace-separated finite numbers (the attribute's `default` if absent)."""
     text = default if text is None else text
-    try:
-        values = [float(t) for t in text.split()]
-    except ValueError:
-        raise ValueError(f"{where}: cannot parse {text!r} as {n} numbers") from None
+    tokens = text.split()
+    for t in tokens:
+        if not _NUMBER.fullmatch(t):
+            raise ValueError(f"{where}: cannot parse {text!r} as {n} numbers ({t!r} is not a "
+                             "decimal number)")
+    values = [float(t) for t in tokens]
     if len(values) != n:
         raise ValueError(f"{where}: expected {n} numbers, got {len(values)} in {text!r}")
     if not all(math.isfinite(v) for v in values):
@@ -99,19 +147,138 @@ def _floats(text: str | None, n: int, where: str, default: str) -> list[float]:
     return values
 
 
-def _check_xml(data: bytes, label: str) -> None:
-    """Syntax-level checks on the raw XML, before yourdfpy (which recovers or hides errors)."""
+def _xml_tree(data: bytes, label: str, repair: _Repairs) -> ET.Element:
+    """Parse without namespace processing, as urdfdom's TinyXML does.
+
+    ``drake:member`` stays a plain element name, so undeclared prefixes left by vendor tools
+    are not an error; the caller then ignores prefixed names, as urdfdom does.
+    """
+    body = data[3:] if data.startswith(b"\xef\xbb\xbf") else data
+    stripped = body.lstrip(b" \t\r\n")
+    if stripped is not body and stripped.startswith(b"<?xml"):
+        repair("whitespace before the XML declaration '<?xml ...?>' (not well-formed XML) "
+               "was removed")
+        body = stripped
+    builder = ET.TreeBuilder()
+    parser = expat.ParserCreate()  # no namespace_separator: prefixes are kept in the names
+    parser.buffer_text = True
+    parser.StartElementHandler = builder.start
+    parser.EndElementHandler = builder.end
+    parser.CharacterDataHandler = builder.data
     try:
-        root = ET.fromstring(data)
-    except ET.ParseError as e:
+        parser.Parse(body, True)
+    except expat.ExpatError as e:
         raise ValueError(f"{label}: malformed XML: {e}") from None
+    return builder.close()
+
+
+def _prefix(name: str) -> str | None:
+    return name.split(":", 1)[0] if ":" in name else None
+
+
+def _check_namespaces(root: ET.Element, repair: _Repairs) -> list[str]:
+    """Report xacro leftovers and undeclared prefixes (urdfdom ignores both); the xacro tags."""
+    declared = {}
+    for el in root.iter():
+        for k, v in el.attrib.items():
+            if k.startswith("xmlns:"):
+                declared[k[6:]] = v
+    used: dict[str, list[str]] = {}
+    xacro: list[str] = []
+
+    def where(top: ET.Element) -> str:
+        if top.tag in ("link", "joint") and top.get("name"):
+            return f"{top.tag} {top.get('name')!r}"
+        return f"<{top.tag}>"
+
+    def visit(el: ET.Element, top: ET.Element) -> None:
+        p = _prefix(el.tag)
+        if p == "xacro" or "xacro" in declared.get(p or "", ""):
+            if f"<{el.tag}>" not in xacro:
+                xacro.append(f"<{el.tag}>")
+            return
+        for name in [el.tag, *el.attrib]:
+            p = _prefix(name)
+            if p is not None and p != "xmlns" and p not in declared:
+                places = used.setdefault(p, [])
+                if where(top) not in places:
+                    places.append(where(top))
+        for child in el:
+            visit(child, child if el is root else top)
+
+    visit(root, root)
+    for p, places in used.items():
+        shown = ", ".join(places[:4]) + (f" and {len(places) - 4} more" if len(places) > 4 else "")
+        repair(f"namespace prefix '{p}:' is not declared (not well-formed XML); its elements "
+               f"and attributes (in {shown}) are ignored, as urdfdom ignores them")
+    if xacro:
+        repair(f"xacro elements {', '.join(xacro[:4])} are ignored, as urdfdom ignores them "
+               "(a xacro file? run xacro first)")
+    return xacro
+
+
+_GEOMETRY = ("box", "cylinder", "sphere", "mesh", "capsule")  # urdfdom's, plus capsule
+
+
+def _check_geometry(link: ET.Element, label: str, repair: _Repairs) -> None:
+    """Geometry never stops a kinematic model loading: unknown kinds are reported, skipped."""
+    for part in ("visual", "collision"):
+        for el in link.findall(part):
+            for geom in el.findall("geometry"):
+                for shape in geom:
+                    if _prefix(shape.tag) is None and shape.tag not in _GEOMETRY:
+                        repair(f"link {link.get('name')!r}: <{part}> geometry <{shape.tag}> is "
+                               f"not a URDF geometry ({', '.join(_GEOMETRY)}); skipped "
+                               "(geometry does not affect kinematics)")
+
+
+# What of a <joint> is copied for yourdfpy: everything else (geometry, inertia, materials,
+# transmissions, <dynamics>, <safety_controller>, vendor extensions) is never read.
+_JOINT_PARTS = {
+    "parent": ("link",),
+    "child": ("link",),
+    "origin": ("xyz", "rpy"),
+    "axis": ("xyz",),
+    "limit": ("lower", "upper", "effort", "velocity"),
+    "mimic": ("joint", "multiplier", "offset"),
+}
+
+
+def _kinematic_xml(root: ET.Element) -> bytes:
+    """The links and joints alone, without namespaces: what yourdfpy is given to parse."""
+    out = ET.Element("robot", name=root.get("name", ""))
+    for el in root:
+        if el.tag == "link":
+            ET.SubElement(out, "link", name=el.get("name", ""))
+        elif el.tag == "joint":
+            j = ET.SubElement(out, "joint", name=el.get("name", ""), type=el.get("type", ""))
+            for tag, attrs in _JOINT_PARTS.items():
+                sub = el.find(tag)
+                if sub is not None:
+                    ET.SubElement(j, tag, {a: sub.get(a) for a in attrs if sub.get(a) is not None})
+    return ET.tostring(out)
+
+
+def _check_xml(data: bytes, label: str, repair: _Repairs) -> bytes:
+    """Checks on the raw XML before yourdfpy (which recovers or hides errors).
+
+    Returns the kinematic part of the document (see `_kinematic_xml`).
+    """
+    root = _xml_tree(data, label, repair)
     if root.tag != "robot":
         hint = " (a xacro file? run xacro first)" if "xacro" in root.tag else ""
         raise ValueError(f"{label}: root element is <{root.tag}>, expected <robot>{hint}")
     if not root.get("name"):
         raise ValueError(f"{label}: the <robot> element has no 'name' attribute")
-    if any("xacro" in el.tag for el in root.iter()):
-        raise ValueError(f"{label}: contains xacro elements; run xacro first")
+    xacro = _check_namespaces(root, repair)
+    if root.find("link") is None:
+        others = sorted({f"<{el.tag}>" for el in root if _prefix(el.tag) is None})
+        found = f" (it has {', '.join(others)})" if others else ""
+        if "<deformable>" in others:
+            found += "; a pybullet <deformable> body is a mesh, not a kinematic tree"
+        if xacro:
+            found += f"; it has xacro elements {', '.join(xacro[:4])}: run xacro first"
+        raise ValueError(f"{label}: no <link> elements; a URDF needs at least one{found}")
     links: set[str] = set()
     for el in root.findall("link"):
         name = el.get("name")
@@ -120,6 +287,7 @@ def _check_xml(data: bytes, label: str) -> None:
         if name in links:
             raise ValueError(f"{label}: link {name!r} is declared twice")
         links.add(name)
+        _check_geometry(el, label, repair)
     joints: set[str] = set()
     for el in root.findall("joint"):
         name = el.get("name")
@@ -160,6 +328,7 @@ def _check_xml(data: bytes, label: str) -> None:
                 raise ValueError(f"{where}: <mimic> has no 'joint' attribute")
             _floats(mimic.get("multiplier"), 1, f"{where} <mimic multiplier>", "1")
             _floats(mimic.get("offset"), 1, f"{where} <mimic offset>", "0")
+    return _kinematic_xml(root)
 
 
 def _parse(data: bytes, label: str):
@@ -218,40 +387,94 @@ def _cycle(start: str, parent_joint: dict) -> str:
     return " <- ".join(repr(x) for x in loop)
 
 
-def _resolve_mimic(joint, by_name: dict, label: str) -> tuple[str, float, float]:
-    """Follow a chain of mimic joints to an independent joint: (target, multiplier, offset)."""
-    where = f"{label}: joint {joint.name!r}"
-    mult, off, seen = 1.0, 0.0, [joint.name]
-    current = joint
-    while current.mimic is not None:
-        m = current.mimic
-        target = m.joint
+def _mimics(joints: list, by_name: dict, label: str, repair: _Repairs) -> dict:
+    """{joint: (target, multiplier, offset)} of the <mimic> elements that are kept.
+
+    A <mimic> on a fixed joint (Talos' grippers) and one naming a joint the file does not have
+    are what Pinocchio ignores: they are repairs, the joint fixed or independent.
+    """
+    out = {}
+    for j in joints:
+        m = j.mimic
+        if m is None:
+            continue
+        where = f"joint {j.name!r}"
+        if j.type == "fixed":
+            repair(f"{where}: a fixed joint has a <mimic joint={m.joint!r}>; the <mimic> is "
+                   "ignored (the joint stays fixed)")
+            continue
+        if j.type not in _SCALAR:
+            raise ValueError(
+                f"{label}: {where}: a {j.type} joint cannot mimic; only revolute, continuous "
+                "and prismatic joints can"
+            )
         s = 1.0 if m.multiplier is None else float(m.multiplier)
         o = 0.0 if m.offset is None else float(m.offset)
-        _finite([s, o], f"{label}: joint {current.name!r}", "<mimic>")
-        if target not in by_name:
-            raise ValueError(
-                f"{label}: joint {current.name!r}: <mimic joint={target!r}> names a joint that "
-                "does not exist; closest joint names: "
-                f"{closest_names(str(target), [n for n in by_name if n != current.name])}"
-            )
+        _finite([s, o], f"{label}: {where}", "<mimic>")
+        if m.joint not in by_name:
+            others = [n for n in by_name if n != j.name]
+            close = f" (closest: {closest_names(str(m.joint), others)})" if others else ""
+            repair(f"{where}: <mimic joint={m.joint!r}> names a joint that does not exist"
+                   f"{close}; the <mimic> is ignored and {j.name!r} is an independent joint")
+            continue
+        out[j.name] = (m.joint, s, o)
+    return out
+
+
+def _resolve_mimic(name: str, mimics: dict, by_name: dict, label: str) -> tuple[str, float, float]:
+    """Follow a chain of mimic joints to an independent joint: (target, multiplier, offset)."""
+    where = f"{label}: joint {name!r}"
+    mult, off, seen = 1.0, 0.0, [name]
+    current = name
+    while current in mimics:
+        target, s, o = mimics[current]
         # q_cur = s * q_target + o and q_joint = mult * q_cur + off.
         mult, off = mult * s, mult * o + off
         if target in seen:
             raise ValueError(f"{where}: mimic joints form a cycle {seen + [target]}")
         seen.append(target)
-        current = by_name[target]
-    if current.type not in _SCALAR:
+        current = target
+    if by_name[current].type not in _SCALAR:
         raise ValueError(
-            f"{where}: mimics joint {current.name!r} of type {current.type!r}; only revolute, "
-            "continuous and prismatic joints can be mimicked"
+            f"{where}: mimics joint {current!r} of type {by_name[current].type!r}; only "
+            "revolute, continuous and prismatic joints can be mimicked"
         )
-    return current.name, mult, off
+    return current, mult, off
 
 
-def _convert(urdf, label: str, dtype, root: str | None) -> Robot:
+def _coordinate_names(joints: list, mimics: dict, repair: _Repairs) -> dict:
+    """{joint: coordinate names} for the multi-DOF joints whose default names are taken.
+
+    A floating joint 'base' names its coordinates 'base:x' ... 'base:rz'. Where a joint of the
+    file is itself called 'base:x' (legal in URDF, and Pinocchio loads it), that joint keeps
+    its name and the generated ones take one more colon ('base::x', ...).
+    """
+    taken = {j.name for j in joints if j.name not in mimics and JOINT_DOF[_KINDS[j.type]] == 1}
+    out = {}
+    for j in joints:
+        kind = _KINDS[j.type]
+        if JOINT_DOF[kind] < 2:
+            continue
+        sep = ":"
+        while True:
+            names = [f"{j.name}{sep}{s}" for s in COORDINATE_SUFFIXES[kind]]
+            if not taken & set(names):
+                break
+            sep += ":"
+        if sep != ":":
+            clash = sorted(taken & {f"{j.name}:{s}" for s in COORDINATE_SUFFIXES[kind]})
+            repair(f"joint {j.name!r} ({j.type}): its coordinate names would repeat the joint "
+                   f"names {clash}; its coordinates are named {names[0]!r} ... {names[-1]!r}")
+            out[j.name] = tuple(names)
+        taken |= set(names)
+    return out
+
+
+def _convert(urdf, label: str, dtype, root: str | None, repair: _Repairs) -> Robot:
     model = urdf.robot
     links = [link.name for link in model.links]
+    if not links:
+        raise ValueError(f"{label}: no <link> elements; a URDF needs at least one")
     if len(set(links)) != len(links):
         dup = sorted({n for n in links if links.count(n) > 1})
         raise ValueError(f"{label}: links {dup} are declared more than once")
@@ -313,6 +536,8 @@ def _convert(urdf, label: str, dtype, root: str | None) -> Robot:
     kept = {j.name for j in joints}
     # Keep the URDF declaration order (the builder orders children by insertion).
     joints = [j for j in model.joints if j.name in kept]
+    mimics = _mimics(joints, by_name, label, repair)
+    coordinates = _coordinate_names(joints, mimics, repair)
 
     builder = RobotBuilder(model.name or "robot", root=root, source=label)
     for j in joints:
@@ -335,21 +560,22 @@ def _convert(urdf, label: str, dtype, root: str | None) -> Robot:
                 kwargs["effort"] = _limit_value(lim.effort, math.inf)
                 kwargs["velocity"] = _limit_value(lim.velocity, math.inf)
             if j.type in _LIMIT_REQUIRED:
-                kwargs["lower"] = _limit_value(lim.lower, 0.0)
-                kwargs["upper"] = _limit_value(lim.upper, 0.0)
-        if j.mimic is not None:
-            if j.type not in _SCALAR:
-                raise ValueError(
-                    f"{where}: a {j.type} joint cannot mimic; only revolute, continuous and "
-                    "prismatic joints can"
-                )
-            target, mult, off = _resolve_mimic(j, by_name, label)
+                lo, hi = _limit_value(lim.lower, 0.0), _limit_value(lim.upper, 0.0)
+                if lo > hi:
+                    repair(f"joint {j.name!r} ({j.type}): <limit lower={lo!r} upper={hi!r}> has "
+                           "lower > upper; treated as unbounded (pybullet's convention)")
+                    lo, hi = -math.inf, math.inf
+                kwargs["lower"], kwargs["upper"] = lo, hi
+        if j.name in mimics:
+            target, mult, off = _resolve_mimic(j.name, mimics, by_name, label)
             if target not in kept:
                 raise ValueError(
                     f"{where}: mimics joint {target!r}, which is outside the subtree below "
                     f"root {root!r}"
                 )
             kwargs["mimic"] = (target, mult, off)
+        if j.name in coordinates:
+            kwargs["coordinates"] = coordinates[j.name]
         builder.add_joint(
             j.name,
             kind,
@@ -362,37 +588,66 @@ def _convert(urdf, label: str, dtype, root: str | None) -> Robot:
     return builder.build(dtype)
 
 
-def load_urdf(source, *, dtype=None, root: str | None = None) -> Robot:
+def load_urdf(source, *, dtype=None, root: str | None = None, strict: bool = False) -> Robot:
     """Load a URDF into a `Robot`.
 
     Every ``<link>`` becomes a link (fixed-joint children included, so their frames can be
     queried with `link_pose`); joint kinds map as in the module table. Origins are
-    ``Trans(xyz) Rz(yaw) Ry(pitch) Rx(roll)``; axes are normalised. Meshes are never loaded.
+    ``Trans(xyz) Rz(yaw) Ry(pitch) Rx(roll)``; axes are normalised. Only links and joints are
+    read: geometry, meshes (``package://`` or not), inertia, materials and transmissions are
+    never parsed or loaded, so mesh files need not exist.
+
+    URDFs as they are found: by default (``strict=False``) every file that Pinocchio and ROS
+    load is loaded, with one `UserWarning` per repair, naming the file and the joint or link
+    and what was done:
+
+    * an undeclared namespace prefix (``drake:acceleration=``, ``<drake:member>``, left by
+      xacro or vendor tools): its elements and attributes are ignored, as urdfdom ignores
+      them (declared prefixes are ignored silently: they are valid XML); so are xacro
+      elements left in a file (``<xacro:property>``), with a hint to run xacro first;
+    * whitespace before the ``<?xml ...?>`` declaration is removed (files and bytes only;
+      a ``str`` of XML text may start with whitespace);
+    * a geometry element urdfdom does not know (``<plane>``, ``<cdf>``) is skipped;
+    * a ``<mimic>`` on a fixed joint is ignored (the joint stays fixed), and one naming a joint
+      the file does not have is ignored (the joint is independent), as in Pinocchio;
+    * a revolute or prismatic ``<limit>`` with lower > upper is unbounded (pybullet's way of
+      writing "no limit");
+    * a floating or planar joint ``J`` whose coordinate names ``J:x`` ... would repeat another
+      joint's name: that joint keeps its name (the name Pinocchio users look up) and ``J``'s
+      coordinates are named ``J::x`` ....
+
+    With ``strict=True`` each of these raises ValueError with the same words instead.
+    Files that are broken keep their one-line errors in both modes (below).
 
     Args:
         source: a path (``str`` or ``pathlib.Path``), the URDF XML text (a ``str`` starting
-            with ``<``, or ``bytes``), or a ``yourdfpy.URDF``.
+            with ``<`` after optional whitespace, or ``bytes``), or a ``yourdfpy.URDF``.
         dtype: float dtype of the robot's leaves (default: JAX's default float).
         root: optional link to use as the root; only the subtree below it is loaded (its
             parent joint and everything outside are dropped). Default: the URDF's unique root.
+        strict: raise instead of repairing (see above).
     Returns:
         The robot; q follows ``robot.joint_names`` (floating joints contribute
         ``"<joint>:x" ... "<joint>:rz"``, planar ones ``"<joint>:x", ":y", ":theta"``).
     Raises:
-        FileNotFoundError: if a path does not exist.
-        ValueError: naming the file (or ``"<string>"``) and the joint or link, for malformed XML,
+        FileNotFoundError: if a path does not exist (IsADirectoryError for a directory).
+        ValueError: naming the file (or ``"<string>"``) and the joint or link, for an empty
+            source string, malformed XML, a file without links (a pybullet ``<deformable>``),
             unknown joint types, undeclared parent/child links (with the closest names),
-            cycles, several roots, mimic joints naming missing joints, NaN/inf or malformed
-            numbers, zero axes, and revolute/prismatic joints without ``<limit>``.
+            cycles, several roots, NaN/inf or malformed numbers (urdfdom's decimal syntax:
+            ``1_0`` and non-ASCII digits are refused), zero axes, revolute/prismatic joints
+            without ``<limit>``; and, with ``strict=True``, the repairs.
         KeyError: if `root` is not a link of the URDF (with the closest names).
     References:
         ROS URDF XML specification (wiki.ros.org/urdf/XML/joint); REP 103.
     """
     data, urdf, label = _read_source(source)
+    repair = _Repairs(label, bool(strict))
     if data is not None:
-        _check_xml(data, label)
-        urdf = _parse(data, label)
-    return _convert(urdf, label, dtype, root)
+        urdf = _parse(_check_xml(data, label, repair), label)
+    robot = _convert(urdf, label, dtype, root, repair)
+    repair.emit(stacklevel=2)
+    return robot
 
 
 # ------------------------------------------------------------------------------------------------
