@@ -85,7 +85,7 @@ class _Repairs:
     def __call__(self, what: str) -> None:
         msg = f"{self.label}: {what}"
         if self.strict:
-            raise ValueError(f"{msg} [strict=True: not repaired]")
+            raise ValueError(f"{msg} (strict=True refuses this repair)")
         if msg not in self.messages:
             self.messages.append(msg)
 
@@ -137,7 +137,8 @@ def _floats(text: str | None, n: int, where: str, default: str) -> list[float]:
     tokens = text.split()
     for t in tokens:
         if not _NUMBER.fullmatch(t):
-            raise ValueError(f"{where}: cannot parse {text!r} as {n} numbers ({t!r} is not a "
+            what = f"{n} numbers" if n > 1 else "a number"
+            raise ValueError(f"{where}: cannot parse {text!r} as {what} ({t!r} is not a "
                              "decimal number)")
     values = [float(t) for t in tokens]
     if len(values) != n:
