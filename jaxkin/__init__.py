@@ -41,6 +41,9 @@ from jaxkin.lie import se3 as se3
 from jaxkin.lie import so2 as so2
 from jaxkin.lie import so3 as so3
 from jaxkin.model.dh import from_dh as from_dh
+from jaxkin.model.mjcf import from_qpos as from_qpos
+from jaxkin.model.mjcf import load_mjcf as load_mjcf
+from jaxkin.model.mjcf import to_qpos as to_qpos
 from jaxkin.model.mobility import grubler as grubler
 from jaxkin.model.poe import from_poe as from_poe
 from jaxkin.model.poe import to_poe as to_poe

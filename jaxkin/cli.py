@@ -7,7 +7,7 @@
     jaxkin demo [ROBOT]                          batched FK, Jacobians, manipulability, IK
     jaxkin bench                                 FK / Jacobian / IK throughput on the Panda
 
-ROBOT is a bundled name (``panda`` by default) or a URDF path. Every command prints a
+ROBOT is a bundled name (``panda`` by default) or a URDF/MJCF (.xml) path. Every command prints a
 human-readable summary, or JSON with ``--json``. Errors (unknown robot or link, bad file, wrong
 number of joint values, bad quaternion) print one line to stderr and exit with status 2; no
 traceback. ``jaxkin ik`` exits with 1 when the solver does not reach the tolerance.
@@ -37,10 +37,10 @@ def _load_robot(spec: str):
 
     from jaxkin import robots
 
-    if spec.endswith(".urdf") or Path(spec).is_file():
-        from jaxkin.model.urdf import load_urdf
+    if spec.endswith((".urdf", ".xml", ".mjcf", ".mjb")) or Path(spec).is_file():
+        from jaxkin.model.mjcf import load_robot_file  # MJCF by extension, else URDF
 
-        return load_urdf(spec)
+        return load_robot_file(spec)
     return robots.get(spec)
 
 
