@@ -230,8 +230,9 @@ def test_kinds_limits_and_ref(features):
 
 def test_mimic_joints_satisfy_mujocos_equality_constraints(features):
     robot, m = features
-    fb, fc = robot.joint_info("fb"), robot.joint_info("fc")
+    fb, fc, fe = (robot.joint_info(name) for name in ("fb", "fc", "fe"))
     assert fb.mimic == fc.mimic == robot.joint_index("fa")  # fc -> fb -> fa resolved
+    assert fe.mimic == robot.joint_index("fd")  # the fixed tendon over fd and fe
     q = jaxkin.from_qpos(robot, _random_qpos(m, 4, seed=3))
     qpos = np.asarray(jaxkin.to_qpos(robot, q))
     d = mujoco.MjData(m)
@@ -239,7 +240,7 @@ def test_mimic_joints_satisfy_mujocos_equality_constraints(features):
         d.qpos[:] = row
         mujoco.mj_forward(m, d)
         rows = d.efc_type[: d.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY
-        assert rows.sum() == 2
+        assert rows.sum() == 3
         np.testing.assert_allclose(d.efc_pos[: d.nefc][rows], 0.0, atol=1e-12)
 
 
@@ -249,12 +250,15 @@ def test_other_equality_constraints_are_named_in_a_warning():
         <body name="b" pos="0 0 1"><joint name="jb"/><joint name="jc"/><geom size=".1"/>
           <body name="c" pos="0 0 1"><joint name="jd"/><geom size=".1"/></body></body></body>
       <body name="free"><freejoint/><geom size=".1"/></body></worldbody>
+      <tendon><fixed name="three"><joint joint="ja" coef="1"/><joint joint="jb" coef="1"/>
+        <joint joint="jd" coef="1"/></fixed></tendon>
       <equality><weld name="glue" body1="free" body2="c"/>
         <connect body1="a" body2="c" anchor="0 0 0"/>
         <joint name="square" joint1="jb" joint2="ja" polycoef="0 1 0.5 0 0"/>
         <joint name="lock" joint1="jc"/>
-        <joint name="off" joint1="jd" joint2="ja" active="false"/></equality></mujoco>"""
-    with pytest.warns(UserWarning, match="5 equality constraint") as record:
+        <joint name="off" joint1="jd" joint2="ja" active="false"/>
+        <tendon name="sum" tendon1="three"/></equality></mujoco>"""
+    with pytest.warns(UserWarning, match="6 equality constraint") as record:
         robot = jaxkin.load_mjcf(xml)
     message = str(record[0].message)
     for part in (
@@ -266,6 +270,7 @@ def test_other_equality_constraints_are_named_in_a_warning():
         "locked",
         "'off'",
         "inactive",
+        "tendon 'sum' (not a fixed tendon over two joints)",
     ):
         assert part in message, part
     assert len(record) == 1 and message.count("\n") == 0
@@ -289,7 +294,7 @@ def test_qpos_round_trips_batched_and_jitted(features):
             s = a + (3 if t == FREE else 0)
             sign = np.sign(qpos[..., s])[..., None]
             qpos[..., s : s + 4] *= sign
-    coupled = [m.jnt_qposadr[m.joint(n).id] for n in ("fb", "fc")]
+    coupled = [m.jnt_qposadr[m.joint(n).id] for n in ("fb", "fc", "fe")]
     keep = np.setdiff1d(np.arange(m.nq), coupled)
     np.testing.assert_allclose(back[..., keep], qpos[..., keep], rtol=0, atol=1e-14)
     np.testing.assert_allclose(np.asarray(_FROM(robot, back)), np.asarray(q), atol=1e-12)

@@ -18,8 +18,9 @@ slide          prismatic    translation along ``jnt_axis``
 ball           spherical    q = rotation vector (exponential coordinates) about ``jnt_pos``
 free           free         q = (x, y, z, rx, ry, rz); the body's world pose (top level only)
 site           link         fixed to its body at ``site_pos``/``site_quat``
-equality       mimic        ``<equality><joint>`` with a linear ``polycoef``; all other
-                            equality constraints are reported in one `UserWarning`
+equality       mimic        ``<equality><joint>`` with a linear ``polycoef``, and
+                            ``<equality><tendon>`` on one fixed tendon over two joints; all
+                            other equality constraints are reported in one `UserWarning`
 =============  ===========  ==============================================================
 
 A body with several joints becomes a chain: joint k moves an intermediate link named
@@ -38,7 +39,8 @@ a unit quaternion (w, x, y, z) in qpos, jaxkin their rotation vector::
     hinge, slide   qpos[a]        = q[i]
     ball           qpos[a:a+4]    = quat(exp([q[i:i+3]]))
     free           qpos[a:a+3]    = q[i:i+3],  qpos[a+3:a+7] = quat(exp([q[i+3:i+6]]))
-    mimic          qpos[a]        = polycoef[1] * (qpos[b] - ref_b) + polycoef[0] + ref_a
+    joint mimic    qpos[a]        = polycoef[1] * (qpos[b] - ref_b) + polycoef[0] + ref_a
+    tendon mimic   qpos[a]        = (length0 + polycoef[0] - c_b qpos[b]) / c_a
 
 `from_qpos` and `to_qpos` convert (batched, jittable). Velocities: MuJoCo's qvel equals q-dot
 for hinge and slide; for ball joints (and the rotational half of free joints) qvel is the
@@ -73,6 +75,7 @@ __all__ = ["load_mjcf", "from_qpos", "to_qpos", "qpos_size", "default_site", "lo
 # MuJoCo's mjtJoint: 0 free, 1 ball, 2 slide, 3 hinge.
 _FREE, _BALL, _SLIDE, _HINGE = 0, 1, 2, 3
 _EQ_NAMES = {0: "connect", 1: "weld", 2: "joint", 3: "tendon", 4: "flex"}
+_EQ_JOINT, _EQ_TENDON, _WRAP_JOINT = 2, 3, 1  # mjtEq, mjtWrap
 # Width of a joint kind's block in qpos (kinds a MuJoCo model can produce).
 _QPOS_WIDTH = {"revolute": 1, "continuous": 1, "prismatic": 1, "spherical": 4, "free": 7}
 # Lower-case name fragments that mark a site as an end effector (for `default_site`).
@@ -211,43 +214,66 @@ def _rot(axis, angle: float) -> np.ndarray:
 # ------------------------------------------------------------------------------------------------
 
 
+def _coupling(m, e: int, names: _Names):
+    """(follower, driver, scale, offset) of a joint-coupling equality, or why it is not one.
+
+    ``qpos[follower] = scale * qpos[driver] + offset``. Two forms are couplings: a joint equality
+    with a linear polynomial, ``qpos1 - ref1 = a0 + a1 (qpos2 - ref2)``, and a tendon equality
+    on one fixed tendon over two joints, ``c_a qpos_a + c_b qpos_b - length0 = a0`` (the joint
+    later in the tree follows the other).
+    """
+    kind = int(m.eq_type[e])
+    coef = np.asarray(m.eq_data[e, :5], dtype=np.float64)
+    o1, o2 = int(m.eq_obj1id[e]), int(m.eq_obj2id[e])
+    if kind not in (_EQ_JOINT, _EQ_TENDON):
+        return None
+    if not bool(m.eq_active0[e]):
+        return "inactive"
+    if kind == _EQ_JOINT:
+        if o2 < 0:
+            return f"{names.joint[o1]!r} alone: a locked joint"
+        pair, (j1, j2) = f"{names.joint[o1]!r} = f({names.joint[o2]!r})", (o1, o2)
+        if np.any(coef[2:] != 0.0):
+            return f"{pair}: polycoef not linear"
+        ref1, ref2 = (float(m.qpos0[m.jnt_qposadr[j]]) for j in (j1, j2))
+        scale, offset = float(coef[1]), ref1 + float(coef[0]) - float(coef[1]) * ref2
+    else:
+        if o2 >= 0:
+            return "couples two tendons"
+        adr, num = int(m.tendon_adr[o1]), int(m.tendon_num[o1])
+        if np.any(m.wrap_type[adr : adr + num] != _WRAP_JOINT) or num != 2:
+            return "not a fixed tendon over two joints"
+        (ja, jb), (ca, cb) = m.wrap_objid[adr : adr + 2], m.wrap_prm[adr : adr + 2]
+        if ja > jb:
+            (ja, jb), (ca, cb) = (jb, ja), (cb, ca)
+        j1, j2, pair = int(jb), int(ja), f"{names.joint[jb]!r} = f({names.joint[ja]!r})"
+        if cb == 0.0:
+            return f"{pair}: zero coefficient"
+        scale = -float(ca) / float(cb)
+        offset = (float(m.tendon_length0[o1]) + float(coef[0])) / float(cb)
+    if j1 == j2 or any(int(m.jnt_type[j]) not in (_HINGE, _SLIDE) for j in (j1, j2)):
+        return f"{pair}: not between two hinge/slide joints"
+    return j1, j2, scale, offset
+
+
 def _mimics(m, names: _Names, label: str) -> dict[int, tuple[int, float, float]]:
     """Joint id -> (driving joint id, scale, offset) with qpos[j] = scale * qpos[src] + offset.
 
-    Every equality constraint that is not an active, linear joint coupling between two hinge or
-    slide joints is named in one UserWarning.
+    Every equality constraint that is not an active joint coupling (`_coupling`) is named in
+    one UserWarning.
     """
     direct: dict[int, tuple[int, float, float]] = {}
     skipped: list[str] = []
-    scalar = (_HINGE, _SLIDE)
     for e in range(m.neq):
         kind = int(m.eq_type[e])
         what = f"{_EQ_NAMES.get(kind, f'type {kind}')} {m.eq(e).name or f'#{e}'!r}"
-        if kind != 2:
-            skipped.append(what)
+        found = _coupling(m, e, names)
+        if isinstance(found, tuple) and found[0] in direct:
+            found = f"{names.joint[found[0]]!r} already follows another joint"
+        if not isinstance(found, tuple):
+            skipped.append(what if found is None else f"{what} ({found})")
             continue
-        j1, j2 = int(m.eq_obj1id[e]), int(m.eq_obj2id[e])
-        coef = np.asarray(m.eq_data[e, :5], dtype=np.float64)
-        pair = f"{names.joint[j1]!r}" + (f" = f({names.joint[j2]!r})" if j2 >= 0 else "")
-        reason = None
-        if not bool(m.eq_active0[e]):
-            reason = "inactive"
-        elif j2 < 0:
-            reason = "no joint2 (a locked joint)"
-        elif np.any(coef[2:] != 0.0):
-            reason = "polycoef not linear"
-        elif int(m.jnt_type[j1]) not in scalar or int(m.jnt_type[j2]) not in scalar:
-            reason = "not between hinge/slide joints"
-        elif j1 in direct:
-            reason = f"{names.joint[j1]!r} already mimics another joint"
-        if reason is not None:
-            skipped.append(f"{what} ({pair}: {reason})")
-            continue
-        ref1 = float(m.qpos0[m.jnt_qposadr[j1]])
-        ref2 = float(m.qpos0[m.jnt_qposadr[j2]])
-        a0, a1 = float(coef[0]), float(coef[1])
-        # MuJoCo: qpos1 - ref1 = a0 + a1 (qpos2 - ref2).
-        direct[j1] = (j2, a1, ref1 + a0 - a1 * ref2)
+        direct[found[0]] = found[1:]
     # Resolve chains (j1 follows j2 follows j3 ...) to an independent joint.
     resolved: dict[int, tuple[int, float, float]] = {}
     for j in list(direct):
@@ -258,13 +284,13 @@ def _mimics(m, names: _Names, label: str) -> dict[int, tuple[int, float, float]]
             s2, o2 = direct[src][1], direct[src][2]
             src, s, o = direct[src][0], s * s2, s * o2 + o
         if src in seen or src in direct:
-            skipped.append(f"joint coupling of {names.joint[j]!r} (mimic joints form a cycle)")
+            skipped.append(f"coupling of {names.joint[j]!r} (the couplings form a cycle)")
             continue
         resolved[j] = (src, s, o)
     if skipped:
         warnings.warn(
             f"{label}: {len(skipped)} equality constraint(s) not represented (a jaxkin Robot is "
-            f"an open tree; only linear joint couplings become mimic joints): "
+            "an open tree; only linear couplings of two joints become mimic joints): "
             + "; ".join(skipped),
             UserWarning,
             stacklevel=4,
@@ -380,8 +406,9 @@ def load_mjcf(source, *, dtype=None, assets: dict | None = None, sites: bool = T
 
     Bodies become links, hinge/slide/ball/free joints become revolute (continuous when not
     limited)/prismatic/spherical/free joints, sites become links fixed to their body (usable by
-    name in `link_pose`, `jacobian`, `solve_ik`), linear joint equality constraints become mimic
-    joints; see the module docstring for the exact mapping and for q against MuJoCo's qpos.
+    name in `link_pose`, `jacobian`, `solve_ik`), linear couplings of two joints (joint and
+    fixed-tendon equality constraints) become mimic joints; see the module docstring for the
+    exact mapping and for q against MuJoCo's qpos.
 
     Args:
         source: a path to an ``.xml`` (or compiled ``.mjb``) file, the MJCF text (a ``str``
@@ -403,7 +430,8 @@ def load_mjcf(source, *, dtype=None, assets: dict | None = None, sites: bool = T
             malformed XML and every compile error MuJoCo reports.
     Warns:
         UserWarning: once, naming every equality constraint that is not a mimic joint (connect,
-            weld, tendon, flex; nonlinear, inactive or one-joint couplings).
+            weld, flex; tendons over other than two joints; nonlinear, inactive or locking
+            joint equalities).
     """
     m, label, stem = _compile(source, assets)
     return _convert(m, label, stem, dtype, sites)
