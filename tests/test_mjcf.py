@@ -40,6 +40,10 @@ GYM_ASSETS = (
 )
 GYM_FILES = sorted(GYM_ASSETS.glob("*.xml")) if _GYM else []
 BATCH = 6
+# Jacobians on the gymnasium models that differ in kind (free root and several joints per body
+# with pos offsets; slides and ref; a 3-D arm with fixed bodies; ref on a planar arm); the
+# others add compile time, not coverage. The feature fixture adds ball joints, mimics, sites.
+JACOBIAN_MODELS = ("humanoid", "hopper", "pusher", "reacher")
 TOL = 1e-9
 FREE, BALL = int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL)
 
@@ -171,7 +175,8 @@ def test_gymnasium_models_match_mujoco(path):
     m = mujoco.MjModel.from_xml_path(str(path))
     robot = jaxkin.load_mjcf(path, dtype=jnp.float64)
     assert robot.num_links == m.nbody + m.nsite + int(np.maximum(m.body_jntnum - 1, 0).sum())
-    assert _compare(robot, m, _random_qpos(m, BATCH, seed=len(path.stem)), True) < TOL
+    jac = path.stem in JACOBIAN_MODELS
+    assert _compare(robot, m, _random_qpos(m, BATCH, seed=len(path.stem)), jac) < TOL
 
 
 def test_features_fixture_matches_mujoco(features):
@@ -323,6 +328,13 @@ def test_default_site():
     assert mjcf.default_site(two.replace('"grip"', '"other"')) is None
     no_site = ARM.replace('<site name="grip" pos="0.2 0 0" euler="0 90 0"/>', "")
     assert mjcf.default_site(mujoco.MjModel.from_xml_string(no_site)) is None
+
+
+def test_robot_files_dispatch_by_extension_and_root_element(tmp_path):
+    for name, text, kind in (("a.xml", ARM, "arm3"), ("b.mjcf", ARM, "arm3"),
+                             ("c.urdf", _URDF, "r"), ("d.urdf.xml", _URDF, "r")):  # fmt: skip
+        (tmp_path / name).write_text(text)
+        assert mjcf.load_robot_file(tmp_path / name).name == kind, name
 
 
 def test_cli_on_an_mjcf_file_and_a_site_as_ik_target(tmp_path, capsys):

@@ -62,6 +62,7 @@ import math
 import os
 import pathlib
 import warnings
+import xml.etree.ElementTree as ET
 
 import jax
 import jax.numpy as jnp
@@ -460,8 +461,19 @@ def default_site(source, *, assets: dict | None = None) -> str | None:
     return hits[0] if len(hits) == 1 else None
 
 
+def _root_tag(path: pathlib.Path) -> str | None:
+    """The root element's tag of an XML file (read lazily), or None if it cannot be read."""
+    try:
+        for _, element in ET.iterparse(path, events=("start",)):
+            return element.tag
+    except (ET.ParseError, OSError):
+        return None
+    return None
+
+
 def load_robot_file(path, **kwargs) -> Robot:
-    """Load a robot file by its extension: ``.xml``/``.mjcf``/``.mjb`` -> `load_mjcf`, else URDF.
+    """Load a robot file by its extension: ``.mjcf``/``.mjb`` -> `load_mjcf`, ``.xml`` by its
+    root element (``<robot>`` -> `load_urdf`, otherwise `load_mjcf`), anything else `load_urdf`.
 
     Args:
         path: a file path.
@@ -469,11 +481,12 @@ def load_robot_file(path, **kwargs) -> Robot:
     Returns:
         The robot.
     """
-    suffix = pathlib.Path(os.fspath(path)).suffix.lower()
-    if suffix in (".xml", ".mjcf", ".mjb"):
-        return load_mjcf(path, **kwargs)
     from jaxkin.model.urdf import load_urdf
 
+    p = pathlib.Path(os.fspath(path))
+    suffix = p.suffix.lower()
+    if suffix in (".mjcf", ".mjb") or (suffix == ".xml" and _root_tag(p) != "robot"):
+        return load_mjcf(path, **kwargs)
     return load_urdf(path, **kwargs)
 
 
