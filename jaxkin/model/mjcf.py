@@ -3,7 +3,8 @@
 The file is compiled by MuJoCo (``mujoco.MjModel``; the optional extra ``jaxkin[mjcf]``), and the
 *compiled* model is read: defaults and classes, ``childclass``, ``<compiler angle eulerseq
 autolimits>``, ``<include>``, ``<frame>`` and every orientation form (quat, axisangle, euler,
-xyaxes, zaxis) are therefore exactly MuJoCo's, and no XML is parsed here.
+xyaxes, zaxis) are therefore exactly MuJoCo's; no MJCF is parsed here (`load_robot_file` only
+peeks at a file's root element to tell a URDF named ``.xml`` from an MJCF).
 
 Mapping (MuJoCo's ``mj_kinematics``; body and joint frames are relative to the parent body):
 
@@ -50,6 +51,9 @@ linear half of a free joint's qvel is the world velocity of the body origin, as 
 Limits: ``jnt_range`` where ``jnt_limited`` (in qpos units, so equal to q's); a ball joint's
 cone limit ``|r| <= range[1]`` is given as the box ``[-range[1], range[1]]^3`` around it.
 Effort: ``jnt_actfrcrange`` where ``jnt_actfrclimited`` (largest magnitude), else inf.
+
+End effectors in MJCF are usually sites; `default_site` names the obvious one (the only site,
+or the only one named like an end effector) or returns None.
 
 References:
     MuJoCo documentation, "Modeling" (joint ref, equality/joint polycoef) and "Computation"
@@ -380,6 +384,7 @@ def _convert(m, label: str, stem: str, dtype, sites: bool) -> Robot:
                 raise ValueError(f"{where}: unknown MuJoCo joint type {jtype}")
             link = child
         add_sites(b)
+    # The default tip link: `_tip_site(m, names)` once RobotBuilder.build takes one.
     robot = builder.build(dtype)
     _check_layout(robot, m, names, mimic, label)
     return robot
@@ -453,7 +458,10 @@ def default_site(source, *, assets: dict | None = None) -> str | None:
         The site's link name in the robot `load_mjcf` builds, or None.
     """
     m, _, _ = _compile(source, assets)
-    names = _Names(m)
+    return _tip_site(m, _Names(m))
+
+
+def _tip_site(m, names: _Names) -> str | None:
     if m.nsite == 1:
         return names.site[0]
     hits = [names.site[s] for s in range(m.nsite)
