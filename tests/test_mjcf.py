@@ -330,6 +330,23 @@ def test_default_site():
     assert mjcf.default_site(mujoco.MjModel.from_xml_string(no_site)) is None
 
 
+def test_sources_text_bytes_assets_binary_and_no_sites(tmp_path):
+    from_text = jaxkin.load_mjcf(ARM)
+    assert jaxkin.load_mjcf(ARM.encode()).link_names == from_text.link_names
+    assert jaxkin.load_mjcf(ARM, sites=False).link_names == ("world", "l1", "l2", "l3")
+    parts = (FEATURES.parent / "parts.xml").read_bytes()
+    text = (
+        '<mujoco><default><geom size="0.02"/></default>'
+        '<worldbody><include file="parts.xml"/></worldbody></mujoco>'
+    )
+    robot = jaxkin.load_mjcf(text, assets={"parts.xml": parts})
+    assert robot.all_joint_names == ("box_free", "ball_free", "tip_site")
+    m = mujoco.MjModel.from_xml_string(ARM)
+    mujoco.mj_saveModel(m, str(tmp_path / "arm.mjb"), None)
+    for source in (tmp_path / "arm.mjb", m):
+        assert jaxkin.load_mjcf(source).link_names == from_text.link_names
+
+
 def test_robot_files_dispatch_by_extension_and_root_element(tmp_path):
     for name, text, kind in (("a.xml", ARM, "arm3"), ("b.mjcf", ARM, "arm3"),
                              ("c.urdf", _URDF, "r"), ("d.urdf.xml", _URDF, "r")):  # fmt: skip
