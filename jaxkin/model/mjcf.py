@@ -384,8 +384,8 @@ def _convert(m, label: str, stem: str, dtype, sites: bool) -> Robot:
                 raise ValueError(f"{where}: unknown MuJoCo joint type {jtype}")
             link = child
         add_sites(b)
-    # The default tip link: `_tip_site(m, names)` once RobotBuilder.build takes one.
-    robot = builder.build(dtype)
+    # The default tip link: the obvious end-effector site, else the deepest link.
+    robot = builder.build(dtype, tip=_tip_site(m, names) if sites else None)
     _check_layout(robot, m, names, mimic, label)
     return robot
 
