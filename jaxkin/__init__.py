@@ -26,6 +26,7 @@ from jaxkin.ik.solve import solve_ik as solve_ik
 from jaxkin.kinematics import constraints as constraints
 from jaxkin.kinematics import manipulability as manipulability
 from jaxkin.kinematics import parallel as parallel
+from jaxkin.kinematics import uncertainty as uncertainty
 from jaxkin.kinematics import velocity as velocity
 from jaxkin.kinematics.analytic import analytic_jacobian as analytic_jacobian
 from jaxkin.kinematics.fk import forward_kinematics as forward_kinematics
