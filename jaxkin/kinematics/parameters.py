@@ -204,6 +204,7 @@ def parameter_map(
     robot: Robot, *, q_offset: bool | Sequence[str] = True,
     placement: bool | Sequence[str] = True, post: bool | Sequence[str] = False,
     dh: bool | Sequence[str] = False, base: bool = False, tool: bool = False,
+    exclude: Sequence[str] = (),
 ) -> ParameterMap:
     """Choose the parameters to identify or propagate: a mask over the Robot pytree.
 
@@ -217,6 +218,8 @@ def parameter_map(
         robot: the nominal robot.
         q_offset, placement, post, dh: joint selections (see above).
         base, tool: include the 6 base / tool twist parameters.
+        exclude: parameter names to leave out (e.g. `Identifiability.dependent`, which
+            leaves a minimal identifiable set).
     Returns:
         A `ParameterMap`.
     Raises:
@@ -251,6 +254,11 @@ def parameter_map(
                 names.append(f"{group}.{comp}")
                 entries.append((group, -1, c))
                 units.append(_UNITS[group][c])
+    unknown = sorted(set(exclude) - set(names))
+    if unknown:
+        raise KeyError(f"exclude: unknown parameter names {unknown}")
+    keep = [k for k, nm in enumerate(names) if nm not in set(exclude)]
+    names, entries, units = ([v[k] for k in keep] for v in (names, entries, units))
     if not names:
         raise ValueError("parameter_map: no parameters selected")
     return ParameterMap(robot.name, len(robot.joints), tuple(names), tuple(entries),
