@@ -473,6 +473,7 @@ def calibrate(
     P = params.size
     x = np.zeros(P) if x0 is None else np.asarray(x0, np.float64).reshape(P)
     r, J = evaluate(x)
+    rtol = float(jnp.finfo(dtype).eps) ** 0.5 if rtol is None else rtol  # the robot's dtype
     info = identifiability(-J, params, rtol=rtol)
     B = info.identifiable_basis  # x = x0 + B z
     rk = info.rank

@@ -664,6 +664,9 @@ def delta_inverse_kinematics(delta: DeltaRobot, position: jax.Array) -> DeltaIK:
     return DeltaIK(theta, disc >= 0)
 
 
+_delta_fk_jit = jax.jit(delta_forward_kinematics)
+
+
 def delta_workspace(
     delta: DeltaRobot, *, lower: float = -math.pi / 2, upper: float = math.pi / 2,
     samples: int = 200_000, voxel_size: float | None = None, key=0,
@@ -686,7 +689,7 @@ def delta_workspace(
     dtype = _delta_dtype(delta)
     key = jax.random.PRNGKey(key) if isinstance(key, int) else key
     theta = jax.random.uniform(key, (int(samples), 3), dtype, lower, upper)
-    fk = jax.jit(delta_forward_kinematics)(delta, theta)
+    fk = _delta_fk_jit(delta, theta)
     pts = np.asarray(fk.position, np.float64)[np.asarray(fk.valid)]
     if voxel_size is None:
         voxel_size = float(delta.upper_arm + delta.forearm) / 20.0
