@@ -12,6 +12,7 @@ Import the Lie-group modules as namespaces (``from jaxkin import so3, se3``): th
 share names (``so3.exp``, ``se3.exp``).
 """
 
+from jaxkin import calibration as calibration
 from jaxkin import distributed as distributed
 from jaxkin import plot as plot
 from jaxkin import robots as robots
@@ -24,6 +25,8 @@ from jaxkin.ik.solve import IKResult as IKResult
 from jaxkin.ik.solve import solve_ik as solve_ik
 from jaxkin.kinematics import constraints as constraints
 from jaxkin.kinematics import manipulability as manipulability
+from jaxkin.kinematics import parallel as parallel
+from jaxkin.kinematics import uncertainty as uncertainty
 from jaxkin.kinematics import velocity as velocity
 from jaxkin.kinematics.analytic import analytic_jacobian as analytic_jacobian
 from jaxkin.kinematics.fk import forward_kinematics as forward_kinematics
