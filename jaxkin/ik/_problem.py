@@ -27,6 +27,7 @@ import numpy as np
 from jaxkin.kinematics.fk import _link_transforms
 from jaxkin.kinematics.jacobian import _change_frame, _space_columns
 from jaxkin.lie import so3
+from jaxkin.lie._numerics import PI, wrap_angle
 from jaxkin.model.robot import Robot
 
 
@@ -94,21 +95,20 @@ def check_weights(weights, num_links: int, dtype) -> jax.Array:
 def limits(robot: Robot) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(lower, upper, wrap) with wrap True for continuous coordinates (kept in (-pi, pi])."""
     wrap = jnp.asarray(robot.continuous)
-    lo = jnp.where(wrap, -jnp.pi, robot.lower)
-    hi = jnp.where(wrap, jnp.pi, robot.upper)
+    lo = jnp.where(wrap, -PI, robot.lower)
+    hi = jnp.where(wrap, PI, robot.upper)
     return lo, hi, wrap
 
 
 def project(q: jax.Array, lo, hi, wrap) -> jax.Array:
     """Clip bounded coordinates to their limits; wrap continuous ones to (-pi, pi]."""
-    wrapped = jnp.pi - jnp.mod(jnp.pi - q, 2 * jnp.pi)
-    return jnp.where(wrap, wrapped, jnp.clip(q, lo, hi))
+    return jnp.where(wrap, wrap_angle(q), jnp.clip(q, lo, hi))
 
 
 def sample(key, shape, lo, hi, dtype) -> jax.Array:
     """Uniform configurations within limits; unbounded coordinates in [-pi, pi]."""
-    lo_s = jnp.where(jnp.isfinite(lo), lo, -jnp.pi).astype(dtype)
-    hi_s = jnp.where(jnp.isfinite(hi), hi, jnp.pi).astype(dtype)
+    lo_s = jnp.where(jnp.isfinite(lo), lo, -PI).astype(dtype)
+    hi_s = jnp.where(jnp.isfinite(hi), hi, PI).astype(dtype)
     return jax.random.uniform(key, (*shape, lo.shape[-1]), dtype, lo_s, hi_s)
 
 

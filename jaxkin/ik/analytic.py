@@ -56,6 +56,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.lie._numerics import PI, TWO_PI, atan2, safe_sqrt, wrap_angle
+
 __all__ = [
     "ABB_IRB2400_10",
     "KUKA_KR6_R700_SIXX",
@@ -78,10 +80,6 @@ __all__ = [
     "stanford_ik",
     "ur_ik",
 ]
-
-_PI = float(np.pi)
-_TWO_PI = float(2.0 * np.pi)
-
 
 # ---- result and parameter containers -------------------------------------------------------
 
@@ -134,14 +132,14 @@ class OPWParameters(NamedTuple):
 # kuka_experimental's opw_kinematics_kr6r700sixx.yaml.
 KUKA_KR6_R700_SIXX = OPWParameters(
     a1=0.025, a2=-0.035, b=0.0, c1=0.400, c2=0.315, c3=0.365, c4=0.080,
-    offsets=(0.0, -_PI / 2, 0.0, 0.0, 0.0, 0.0),
+    offsets=(0.0, -PI / 2, 0.0, 0.0, 0.0, 0.0),
     sign_corrections=(-1.0, 1.0, 1.0, -1.0, 1.0, -1.0),
 )  # fmt: skip
 """KUKA KR 6 R700 sixx (opw_kinematics parameter examples)."""
 
 ABB_IRB2400_10 = OPWParameters(
     a1=0.100, a2=-0.135, b=0.0, c1=0.615, c2=0.705, c3=0.755, c4=0.085,
-    offsets=(0.0, 0.0, -_PI / 2, 0.0, 0.0, 0.0),
+    offsets=(0.0, 0.0, -PI / 2, 0.0, 0.0, 0.0),
 )  # fmt: skip
 """ABB IRB 2400/10 (opw_kinematics parameter examples; checked there against IKFast)."""
 
@@ -176,7 +174,7 @@ class StanfordParameters(NamedTuple):
     d1: float
     d2: float
     d6: float
-    theta3: float = -_PI / 2
+    theta3: float = -PI / 2
     d3_offset: float = 0.0
 
 
@@ -249,77 +247,12 @@ def _eps(dtype) -> float:
     return float(jnp.finfo(dtype).eps)
 
 
-# Cephes atan (S. L. Moshier, Cephes Math Library, atan.c / atanf.c): rational approximation
-# on [0, 0.66] for float64, odd polynomial on [0, tan(pi/8)] for float32 and below.
-_ATAN_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
-           -1.228866684490136173410e2, -6.485021904942025371773e1)  # fmt: skip
-_ATAN_Q = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
-           4.853903996359136964868e2, 1.945506571482613964425e2)  # fmt: skip
-_ATANF = (8.05374449538e-2, -1.38776856032e-1, 1.99777106478e-1, -3.33329491539e-1)
-
-
-def _atan01(t):
-    """arctan(t) for t in [0, 1], to float64 / float32 rounding (Cephes)."""
-    if jnp.finfo(t.dtype).bits >= 64:
-        big = t > 0.66
-        x = jnp.where(big, (t - 1.0) / (t + 1.0), t)
-        z = x * x
-        P = (((_ATAN_P[0] * z + _ATAN_P[1]) * z + _ATAN_P[2]) * z + _ATAN_P[3]) * z + _ATAN_P[4]
-        Q = ((((z + _ATAN_Q[0]) * z + _ATAN_Q[1]) * z + _ATAN_Q[2]) * z + _ATAN_Q[3]) * z
-        r = x + x * (z * P / (Q + _ATAN_Q[4]))
-        return jnp.where(big, (_PI / 4 + 3.061616997868383e-17) + r, r)
-    big = t > 0.41421356237309503
-    x = jnp.where(big, (t - 1.0) / (t + 1.0), t)
-    z = x * x
-    r = (((_ATANF[0] * z + _ATANF[1]) * z + _ATANF[2]) * z + _ATANF[3]) * z * x + x
-    return jnp.where(big, _PI / 4 + r, r)
-
-
-@jax.custom_jvp
-def _atan2(y, x):
-    """atan2(y, x) in (-pi, pi] from `_atan01` (octant reduction).
-
-    XLA:CPU's arctan2 costs ~6x (float32) / ~2x (float64) more than this branch-free form,
-    which is accurate to 2 ulp of pi. atan2(0, 0) = 0. The derivative is the exact one,
-    (x dy - y dx) / (x^2 + y^2) (0 at the origin), as a custom JVP: differentiating the
-    polynomial instead would be as accurate but triples the compile time of gradients.
-    """
-    ax, ay = jnp.abs(x), jnp.abs(y)
-    mx, mn = jnp.maximum(ax, ay), jnp.minimum(ax, ay)
-    t = mn / jnp.where(mx == 0, jnp.ones_like(mx), mx)
-    r = _atan01(t)
-    r = jnp.where(ay > ax, _PI / 2 - r, r)
-    r = jnp.where(x < 0, _PI - r, r)
-    return jnp.where(y < 0, -r, r)
-
-
-@_atan2.defjvp
-def _atan2_jvp(primals, tangents):
-    y, x = primals
-    dy, dx = tangents
-    r2 = x * x + y * y
-    zero = r2 == 0
-    inv = 1.0 / jnp.where(zero, jnp.ones_like(r2), r2)
-    return _atan2(y, x), jnp.where(zero, jnp.zeros_like(r2), (x * dy - y * dx) * inv)
-
-
-def _safe_sqrt(x):
-    """sqrt(max(x, 0)) with a zero (not infinite or NaN) gradient where x <= 0."""
-    pos = x > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, jnp.ones_like(x))), jnp.zeros_like(x))
-
-
 def _safe_atan2(y, x, tiny: float):
     """atan2(y, x), returning 0 with zero gradient where x^2 + y^2 < tiny (double where)."""
     small = x * x + y * y < tiny
     ys = jnp.where(small, jnp.zeros_like(y), y)
     xs = jnp.where(small, jnp.ones_like(x), x)
-    return jnp.where(small, jnp.zeros_like(y), _atan2(ys, xs))
-
-
-def _wrap(x):
-    """Angles wrapped to (-pi, pi] (gradient 1)."""
-    return x - _TWO_PI * jnp.ceil((x - _PI) / _TWO_PI)
+    return jnp.where(small, jnp.zeros_like(y), atan2(ys, xs))
 
 
 def _cos_root(x, slack: float):
@@ -329,7 +262,7 @@ def _cos_root(x, slack: float):
     """
     ok = jnp.abs(x) <= 1.0 + slack
     xc = jnp.clip(x, -1.0, 1.0)
-    return _safe_sqrt(1.0 - xc * xc), xc, ok
+    return safe_sqrt(1.0 - xc * xc), xc, ok
 
 
 def _check_target(target, where: str) -> jax.Array:
@@ -388,7 +321,7 @@ def _apply_limits(q, valid, lower, upper, revolute):
     tol = 64 * _eps(dtype)
     inside = lambda x: (x >= lo - tol) & (x <= hi + tol)  # noqa: E731
     rev = jnp.asarray(revolute)
-    up, down = q + _TWO_PI, q - _TWO_PI
+    up, down = q + TWO_PI, q - TWO_PI
     q = jnp.where(~inside(q) & rev & inside(up), up, q)
     q = jnp.where(~inside(q) & rev & inside(down), down, q)
     return q, valid & jnp.all(inside(q), axis=-1)
@@ -408,7 +341,7 @@ def _finish(joints, valid, n_axes: int, lower, upper, revolute):
     cols = [jnp.broadcast_to(x, shape).reshape(n_sol, *batch) for x in joints]
     q = jnp.moveaxis(jnp.stack(cols, 0), (0, 1), (-1, -2))
     rev = np.asarray(revolute, dtype=bool)
-    q = jnp.where(jnp.asarray(rev), _wrap(q), q)
+    q = jnp.where(jnp.asarray(rev), wrap_angle(q), q)
     valid = jnp.moveaxis(jnp.broadcast_to(valid, shape).reshape(n_sol, *batch), 0, -1)
     if lower is not None or upper is not None:
         n = q.shape[-1]
@@ -436,9 +369,9 @@ def _zyz(W, tiny: float):
     s = jnp.sqrt(jnp.where(sing, jnp.ones_like(s_sq), s_sq))
     ca = jnp.where(sing, jnp.ones_like(s), W02 / s)
     sa = jnp.where(sing, jnp.zeros_like(s), W12 / s)
-    a = _atan2(sa, ca)
-    b = _atan2(jnp.where(sing, 0.0, s), W22)
-    c = _atan2(ca * W10 - sa * W00, ca * W11 - sa * W01)
+    a = atan2(sa, ca)
+    b = atan2(jnp.where(sing, 0.0, s), W22)
+    c = atan2(ca * W10 - sa * W00, ca * W11 - sa * W01)
     return a, b, c
 
 
@@ -489,8 +422,8 @@ def spherical_wrist(R_0_3: jax.Array, R_0_6: jax.Array) -> jax.Array:
     a, b, c = _zyz(_wrist_entries(F, R), _wrist_tiny(R_0_6.dtype))
     shape = jnp.broadcast_shapes(jnp.shape(a), jnp.shape(b), jnp.shape(c))
     a, b, c = (jnp.broadcast_to(x, shape) for x in (a, b, c))
-    out = jnp.stack([jnp.stack([a, b, c], -1), jnp.stack([a + _PI, -b, c + _PI], -1)], -2)
-    return _wrap(out)
+    out = jnp.stack([jnp.stack([a, b, c], -1), jnp.stack([a + PI, -b, c + PI], -1)], -2)
+    return wrap_angle(out)
 
 
 # ---- OPW: ortho-parallel basis + spherical wrist -------------------------------------------
@@ -515,7 +448,7 @@ def _opw_geometric(P: OPWParameters, target):
     rho2 = cx * cx + cy * cy
     n2 = rho2 - b * b
     ok_b = n2 >= -slack * (b * b + 1.0)
-    n = _safe_sqrt(n2)  # distance of c from axis 1 along the arm plane
+    n = safe_sqrt(n2)  # distance of c from axis 1 along the arm plane
     # theta1 = psi - atan2(b, n) (front) or psi + atan2(b, n) - pi (back): cos/sin from
     # (cx, cy) / rho and (n, b) / rho.
     on_axis = rho2 < tiny
@@ -525,20 +458,20 @@ def _opw_geometric(P: OPWParameters, target):
                     jnp.stack([cx * n + cy * b, -(cx * n - cy * b)]) * inv)  # fmt: skip
     s1 = jnp.where(on_axis, 0.0,
                    jnp.stack([cy * n - cx * b, -(cy * n + cx * b)]) * inv)  # fmt: skip
-    t1 = _atan2(s1, co1)
+    t1 = atan2(s1, co1)
     dz = cz - c1
     # Signed distance from joint 2's axis along the arm plane, front and back shoulder.
     nx = jnp.stack([n - a1, -(n + a1)])
     kappa2 = a2 * a2 + c3 * c3
     kappa = jnp.sqrt(kappa2)
-    psi3 = _atan2(a2, c3)
+    psi3 = atan2(a2, c3)
     cp3, sp3 = c3 / kappa, a2 / kappa
     s_sq = nx * nx + dz * dz
     # Law of cosines for the forearm angle u = theta3 + psi3 between c2 and kappa.
     su, cu, ok_u = _cos_root((s_sq - c2 * c2 - kappa2) / (2.0 * c2 * kappa), slack)
     ok = ok_b & ok_u
     phi = _safe_atan2(nx, dz, tiny)  # direction of the wrist centre from vertical
-    u = _atan2(su, cu)
+    u = atan2(su, cu)
     A, B = c2 + kappa * cu, kappa * su
     beta = _safe_atan2(B, A, tiny)  # angle between the upper arm and the wrist direction
     degenerate = s_sq < tiny
@@ -565,7 +498,7 @@ def _opw_geometric(P: OPWParameters, target):
     )
     t4, t5, t6 = _zyz(_wrist_entries(F, R), _wrist_tiny(dtype))
     W = lambda x: x[:, :, None]  # noqa: E731  (shoulder, elbow) -> (shoulder, elbow, wrist)
-    flip = _branch_consts(dtype, [0.0, _PI], 2, 3, k)
+    flip = _branch_consts(dtype, [0.0, PI], 2, 3, k)
     wsign = _branch_consts(dtype, [1.0, -1.0], 2, 3, k)
     joints = [W(E(t1)), W(t2), W(t3), W(t4) + flip, wsign * W(t5), W(t6) + flip]
     return joints, W(E(ok))
@@ -621,7 +554,7 @@ def _puma_to_opw(P: PumaParameters) -> OPWParameters:
     theta = q + theta_offset) fold into the OPW offsets.
     """
     sign = (1.0, -1.0, -1.0, 1.0, -1.0, 1.0)
-    base_off = (0.0, -_PI / 2, _PI / 2, 0.0, 0.0, 0.0)
+    base_off = (0.0, -PI / 2, PI / 2, 0.0, 0.0, 0.0)
     off = tuple(o - s * t for o, s, t in zip(base_off, sign, P.theta_offset, strict=True))
     return OPWParameters(
         a1=P.a1, a2=P.a3, b=-P.d3, c1=P.d1, c2=P.a2, c3=P.d4, c4=P.d6,
@@ -690,14 +623,14 @@ def stanford_ik(
     cx, cy, cz = (p[i] - d6 * R[i][2] for i in range(3))
     n2 = cx * cx + cy * cy - d2 * d2
     ok = n2 >= -slack * (d2 * d2 + 1.0)
-    n = _safe_sqrt(n2)
+    n = safe_sqrt(n2)
     psi = _safe_atan2(cy, cx, tiny)
     t = _safe_atan2(d2, n, tiny)
     dz = cz - d1
     d3 = jnp.sqrt(n * n + dz * dz)
     c3, s3 = jnp.cos(th3), jnp.sin(th3)
     # Shoulder axis: front (p_c . x1 = n), back (p_c . x1 = -n).
-    t1 = jnp.stack([psi - t, psi + t - _PI])
+    t1 = jnp.stack([psi - t, psi + t - PI])
     t2 = _safe_atan2(jnp.stack([n, -n]), dz, tiny)
     s1, co1 = jnp.sin(t1), jnp.cos(t1)
     s2, co2 = jnp.sin(t2), jnp.cos(t2)
@@ -708,7 +641,7 @@ def stanford_ik(
     y3 = tuple(-s3 * u + c3 * v for u, v in zip(x2, y2, strict=True))
     t4, t5, t6 = _zyz(_wrist_entries((x3, y3, z2), R), _wrist_tiny(dtype))
     W = lambda x: x[:, None]  # noqa: E731  (shoulder,) -> (shoulder, wrist)
-    flip = _branch_consts(dtype, [0.0, _PI], 1, 2, k)
+    flip = _branch_consts(dtype, [0.0, PI], 1, 2, k)
     wsign = _branch_consts(dtype, [1.0, -1.0], 1, 2, k)
     joints = [W(t1), W(t2), d3 - d3_off, W(t4) + flip, wsign * W(t5), W(t6) + flip]
     return _finish(joints, ok, 2, lower, upper, (True, True, False, True, True, True))
@@ -754,7 +687,7 @@ def ur_ik(
     r2 = px * px + py * py
     h2 = r2 - d4 * d4
     ok1 = h2 >= -slack * (d4 * d4 + 1.0)
-    h = _safe_sqrt(h2)
+    h = safe_sqrt(h2)
     # theta1 = psi + t or psi + pi - t, t = atan2(d4, h): cos/sin from (px, py)/r, (h, d4)/r.
     on_axis = r2 < tiny
     inv = 1.0 / jnp.where(on_axis, jnp.ones_like(r2), r2)
@@ -762,7 +695,7 @@ def ur_ik(
     c1 = jnp.where(on_axis, jnp.stack([one, -one]),
                    jnp.stack([px * h - py * d4, -(px * h + py * d4)]) * inv)  # fmt: skip
     s1 = jnp.where(on_axis, 0.0, jnp.stack([py * h + px * d4, px * d4 - py * h]) * inv)
-    t1 = _atan2(s1, c1)
+    t1 = atan2(s1, c1)
     # z1 = (s1, -c1, 0) in tool coordinates: (cos t6 sin t5, -sin t6 sin t5, cos t5).
     nz = nv[0] * s1 - nv[1] * c1
     sz = sv[0] * s1 - sv[1] * c1
@@ -772,15 +705,15 @@ def ur_ik(
     s5 = jnp.sqrt(jnp.where(sing, jnp.ones_like(s5_sq), s5_sq))
     c6 = jnp.where(sing, 1.0, nz / s5)
     s6 = jnp.where(sing, 0.0, -sz / s5)
-    t5 = _atan2(jnp.where(sing, _safe_sqrt(s5_sq), s5), az)
-    t6 = _atan2(s6, c6)
+    t5 = atan2(jnp.where(sing, safe_sqrt(s5_sq), s5), az)
+    t6 = atan2(s6, c6)
     # z4 = -(sin t6 n + cos t6 s) on wrist_pos; the wrist_neg twin (t6 + pi) flips it.
     z4 = [-(s6 * nv[i] + c6 * sv[i]) for i in range(3)]
-    t234 = _atan2(z4[0] * c1 + z4[1] * s1, -z4[2])
+    t234 = atan2(z4[0] * c1 + z4[1] * s1, -z4[2])
     # Branch grid (shoulder, elbow, wrist, ...): per-shoulder values get two axes.
     G = lambda x: x[:, None, None]  # noqa: E731
     w = _branch_consts(dtype, [1.0, -1.0], 2, 3, k)
-    flip = _branch_consts(dtype, [0.0, _PI], 2, 3, k)
+    flip = _branch_consts(dtype, [0.0, PI], 2, 3, k)
     e = _branch_consts(dtype, [1.0, -1.0], 1, 3, k)
     C1, S1 = G(c1), G(s1)
     # Frame-4 origin p5 - d5 z4; in the arm plane X along x1, Y along z0 from joint 2.
@@ -788,7 +721,7 @@ def ur_ik(
     Y = pz - w * d5 * G(z4[2]) - d1
     s3abs, c3, ok3 = _cos_root((X * X + Y * Y - a2 * a2 - a3 * a3) / (2.0 * a2 * a3), slack)
     phi = _safe_atan2(Y, X, tiny)
-    t3 = _atan2(s3abs, c3)
+    t3 = atan2(s3abs, c3)
     beta = _safe_atan2(a3 * s3abs, a2 + a3 * c3, tiny)
     t2 = phi - e * beta
     t3 = e * t3
@@ -1236,7 +1169,7 @@ def analytic_ik(
     q = sol.q * sign + jnp.asarray(model.offset, dtype)
     rev = np.asarray(_REVOLUTE[model.family])
     if not (np.all(model.sign == 1) and np.all(model.offset == 0)):
-        q = jnp.where(jnp.asarray(rev), _wrap(q), q)
+        q = jnp.where(jnp.asarray(rev), wrap_angle(q), q)
     valid = sol.valid
     if within_limits:
         q, valid = _apply_limits(q, valid, model.lower, model.upper, rev)

@@ -33,6 +33,7 @@ from jaxkin.ik import _linalg
 from jaxkin.ik import _problem as P
 from jaxkin.kinematics.jacobian import _change_frame
 from jaxkin.lie import se3
+from jaxkin.lie._numerics import is_float64
 from jaxkin.model.robot import Robot
 
 # Damping schedule of Levenberg-Marquardt: initial value, factor on success / on failure.
@@ -117,9 +118,9 @@ def newton_loop(
     lo, hi, wrap = P.limits(robot)
     w = weights[None]  # (1, L, 6)
     m = 6 * L
-    eps = jnp.finfo(dtype).eps
-    lam_min, lam_max = jnp.asarray(1e-9 if eps < 1e-10 else 1e-6, dtype), jnp.asarray(1e4, dtype)
-    pinv_eps = jnp.asarray(1e-12 if eps < 1e-10 else 1e-7, dtype)
+    f64 = is_float64(dtype)
+    lam_min, lam_max = jnp.asarray(1e-9 if f64 else 1e-6, dtype), jnp.asarray(1e4, dtype)
+    pinv_eps = jnp.asarray(1e-12 if f64 else 1e-7, dtype)
 
     def evaluate(q):
         return _evaluate(robot, q, target, links, method)

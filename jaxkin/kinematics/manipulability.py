@@ -17,6 +17,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxkin.lie._numerics import safe_sqrt
+
 __all__ = [
     "singular_values",
     "rank",
@@ -127,11 +129,6 @@ class Measures(NamedTuple):
     mu3: jax.Array
 
 
-def _safe_sqrt(x):
-    pos = x > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, jnp.ones_like(x))), jnp.zeros_like(x))
-
-
 def measures(J: jax.Array, part: str = "linear") -> Measures:
     """The three manipulability measures of MR 5.4 for a Jacobian part, batched.
 
@@ -152,10 +149,10 @@ def measures(J: jax.Array, part: str = "linear") -> Measures:
     floor = jnp.finfo(A.dtype).eps * jnp.maximum(lmax, tiny)
     lmin = jnp.maximum(w[..., 0], floor)
     mu2 = jnp.maximum(lmax, tiny) / jnp.maximum(lmin, tiny)
-    return Measures(mu1=jnp.sqrt(mu2), mu2=mu2, mu3=_safe_sqrt(jnp.linalg.det(A)))
+    return Measures(mu1=jnp.sqrt(mu2), mu2=mu2, mu3=safe_sqrt(jnp.linalg.det(A)))
 
 
 def yoshikawa(J: jax.Array) -> jax.Array:
     """Yoshikawa's manipulability sqrt(det(J J^T)) of the whole (..., m, n) Jacobian."""
     A = J @ jnp.swapaxes(J, -1, -2)
-    return _safe_sqrt(jnp.linalg.det(A))
+    return safe_sqrt(jnp.linalg.det(A))

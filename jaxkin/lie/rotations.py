@@ -65,18 +65,20 @@ References:
 
 from __future__ import annotations
 
-import math
-
 import jax
 import jax.numpy as jnp
 
 from jaxkin.lie import so3
 from jaxkin.lie._numerics import (
+    PI,
     as_float,
     check_trailing,
     normalize,
     safe_norm,
+    safe_sqrt,
     small_angle_threshold,
+    stack_mat,
+    wrap_angle,
 )
 
 __all__ = [
@@ -109,8 +111,6 @@ __all__ = [
     "EULER_SEQUENCES",
 ]
 
-_PI = math.pi
-
 #: The 12 axis sequences accepted by the Euler functions (either case, see module docstring).
 EULER_SEQUENCES: tuple[str, ...] = (
     "XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX",  # Tait-Bryan (Cardan)
@@ -139,10 +139,6 @@ def _mat(R, name: str = "R") -> jax.Array:
 
 def _vec(v, name: str) -> jax.Array:
     return _arg(v, (3,), name, "3-vector")
-
-
-def _stack_mat(rows) -> jax.Array:
-    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def _scalar_like(x, ref: jax.Array) -> jax.Array:
@@ -279,7 +275,7 @@ def quat_to_matrix(q: jax.Array) -> jax.Array:
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
-    return _stack_mat(
+    return stack_mat(
         [
             [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)],
             [2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)],
@@ -316,7 +312,7 @@ def matrix_to_quat(R: jax.Array) -> jax.Array:
         axis=-1,
     )
     # Row k is 4 q_k q (in wxyz order); dividing by 2 sqrt(4 q_k²) gives ±q.
-    cand = _stack_mat(
+    cand = stack_mat(
         [
             [d[..., 0], r21 - r12, r02 - r20, r10 - r01],
             [r21 - r12, d[..., 1], r01 + r10, r02 + r20],
@@ -400,7 +396,7 @@ def quat_log(q: jax.Array) -> jax.Array:
     f = jnp.where(small, (1 - x2 / 3 + x2 * x2 / 5) / w_s, jnp.arctan2(n, w) / n)
     vec = f[..., None] * v
     zeros = jnp.zeros_like(w)
-    vec = jnp.where(undefined[..., None], jnp.stack([zeros, zeros, zeros + _PI], -1), vec)
+    vec = jnp.where(undefined[..., None], jnp.stack([zeros, zeros, zeros + PI], -1), vec)
     qn2 = n2 + w * w
     return jnp.concatenate([(0.5 * jnp.log(qn2))[..., None], vec], axis=-1)
 
@@ -646,7 +642,7 @@ def _axis_matrix(axis: int, theta: jax.Array) -> jax.Array:
         rows = [[c, z, s], [z, o, z], [-s, z, c]]
     else:
         rows = [[c, -s, z], [s, c, z], [z, z, o]]
-    return _stack_mat(rows)
+    return stack_mat(rows)
 
 
 def _axis_quat(axis: int, theta: jax.Array) -> jax.Array:
@@ -705,17 +701,6 @@ def euler_to_quat(angles: jax.Array, seq: str, *, extrinsic: bool | None = None)
     return quat_multiply(quat_multiply(q[0], q[1]), q[2])
 
 
-def _wrap(x: jax.Array) -> jax.Array:
-    """Wrap angles in (-3π, 3π] to (-π, π]."""
-    x = jnp.where(x > _PI, x - 2 * _PI, x)
-    return jnp.where(x <= -_PI, x + 2 * _PI, x)
-
-
-def _safe_sqrt(x: jax.Array) -> jax.Array:
-    zero = x == 0
-    return jnp.where(zero, jnp.zeros_like(x), jnp.sqrt(jnp.where(zero, jnp.ones_like(x), x)))
-
-
 def quat_to_euler(q: jax.Array, seq: str, *, extrinsic: bool | None = None) -> jax.Array:
     """Euler / fixed angles of a (not necessarily unit) quaternion, any of the 24 conventions.
 
@@ -762,7 +747,7 @@ def quat_to_euler(q: jax.Array, seq: str, *, extrinsic: bool | None = None) -> j
     lock_thr = (4 * float(jnp.finfo(q.dtype).eps)) ** 2
     lock0 = s2 <= lock_thr * r2  # β ≈ 0: only Σ is defined
     lock_pi = (r2 <= lock_thr * s2) & ~lock0  # β ≈ π/2: only Δ is defined
-    theta2 = 2 * jnp.arctan2(_safe_sqrt(s2), _safe_sqrt(r2))
+    theta2 = 2 * jnp.arctan2(safe_sqrt(s2), safe_sqrt(r2))
     one, zero = jnp.ones_like(a), jnp.zeros_like(a)
     half_sum = jnp.arctan2(jnp.where(lock_pi, zero, b), jnp.where(lock_pi, one, a))
     half_diff = jnp.arctan2(jnp.where(lock0, zero, -d), jnp.where(lock0, one, c))
@@ -775,9 +760,9 @@ def quat_to_euler(q: jax.Array, seq: str, *, extrinsic: bool | None = None) -> j
         theta3 = jnp.where(lock0, 2 * half_sum, jnp.where(lock_pi, -2 * half_diff, theta3))
         theta1 = jnp.where(lock0 | lock_pi, zero, theta1)
     if not proper:
-        theta2 = theta2 - _PI / 2
+        theta2 = theta2 - PI / 2
         theta3 = eps * theta3
-    theta1, theta3 = _wrap(theta1), _wrap(theta3)
+    theta1, theta3 = wrap_angle(theta1), wrap_angle(theta3)
     out = (theta1, theta2, theta3) if ext else (theta3, theta2, theta1)
     return jnp.stack(out, axis=-1)
 

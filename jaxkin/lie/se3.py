@@ -18,16 +18,18 @@ import jax
 import jax.numpy as jnp
 
 from jaxkin.lie import so3
-from jaxkin.lie._numerics import as_float, check_trailing
-from jaxkin.lie.so3 import (
-    _entries,
-    _half_angle,
-    _jacobian_coefficients,
-    _log_components,
-    _mat_mul,
-    _mat_vec,
-    _series,
+from jaxkin.lie._numerics import (
+    as_float,
+    check_rotation,
+    check_trailing,
+    entries,
     jacobian_series_threshold,
+    mat_mul,
+    mat_vec,
+    series,
+    so3_half_angle,
+    so3_jacobian_coefficients,
+    so3_log_components,
 )
 
 __all__ = [
@@ -104,7 +106,7 @@ def from_rotation_translation(R: jax.Array, p: jax.Array) -> jax.Array:
     Returns:
         (..., 4, 4) transforms.
     """
-    R = so3._check_mat(R)
+    R = check_rotation(R)
     p = as_float(p)
     check_trailing(p, (3,), "p", "translation")
     batch = jnp.broadcast_shapes(R.shape[:-2], p.shape[:-1])
@@ -175,12 +177,12 @@ def exp(xi: jax.Array) -> jax.Array:
     x, y, z = xi[..., 0], xi[..., 1], xi[..., 2]
     vx, vy, vz = xi[..., 3], xi[..., 4], xi[..., 5]
     t_sq = x * x + y * y + z * z
-    qw, k, _, theta, sin_half, cos_half = _half_angle(t_sq)
+    qw, k, _, theta, sin_half, cos_half = so3_half_angle(t_sq)
     a, b = 2.0 * k * qw, 2.0 * k * k
     # theta is safe (1 below the small-angle threshold), so the masked closed form is finite.
     c = jnp.where(
         t_sq < jacobian_series_threshold(t_sq.dtype),
-        _series(t_sq, (1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800)),
+        series(t_sq, (1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800)),
         (theta - 2.0 * sin_half * cos_half) / (theta * theta * theta),
     )
     # T = K0 + A K1 + B K2 + C K3 with [w]^2 = w w^T - t^2 I and G v as above.
@@ -223,7 +225,7 @@ def log(T: jax.Array) -> jax.Array:
         (..., 6) twists (omega, v).
     """
     T = _check_mat(T)
-    scale, (ux, uy, uz), theta, sin_t, cos_t = _log_components(_entries(T))
+    scale, (ux, uy, uz), theta, sin_t, cos_t = so3_log_components(entries(T))
     px, py, pz = T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]
     t_sq = theta * theta
     small = t_sq < jacobian_series_threshold(t_sq.dtype)
@@ -239,7 +241,7 @@ def log(T: jax.Array) -> jax.Array:
     )
     d_closed = (1.0 - 0.5 * theta * cot_half) / jnp.where(small, one, t_sq)
     d = jnp.where(
-        small, _series(t_sq, (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160)), d_closed
+        small, series(t_sq, (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160)), d_closed
     )
     # With omega = scale u: v = p - (omega x p)/2 + D (omega (omega . p) - t^2 p)
     #   = (1 - D t^2) p + scale (-(u x p)/2) + D scale^2 (u . p) u.
@@ -266,9 +268,9 @@ def inverse(T: jax.Array) -> jax.Array:
         (..., 4, 4) inverses.
     """
     T = _check_mat(T)
-    E = _entries(T)  # the upper-left 3x3 block
+    E = entries(T)  # the upper-left 3x3 block
     Rt = [[E[j][i] for j in range(3)] for i in range(3)]
-    q = _mat_vec(Rt, [T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]])
+    q = mat_vec(Rt, [T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]])
     return _stack_transform(Rt, [-qi for qi in q])
 
 
@@ -283,11 +285,11 @@ def compose(T1: jax.Array, T2: jax.Array) -> jax.Array:
     """
     T1 = _check_mat(T1, "T1")
     T2 = _check_mat(T2, "T2")
-    R1, R2 = _entries(T1), _entries(T2)
+    R1, R2 = entries(T1), entries(T2)
     p1 = [T1[..., i, 3] for i in range(3)]
     p2 = [T2[..., i, 3] for i in range(3)]
-    p = [r + pi for r, pi in zip(_mat_vec(R1, p2), p1, strict=True)]
-    return _stack_transform(_mat_mul(R1, R2), p)
+    p = [r + pi for r, pi in zip(mat_vec(R1, p2), p1, strict=True)]
+    return _stack_transform(mat_mul(R1, R2), p)
 
 
 def apply(T: jax.Array, points: jax.Array) -> jax.Array:
@@ -303,7 +305,7 @@ def apply(T: jax.Array, points: jax.Array) -> jax.Array:
     points = as_float(points)
     check_trailing(points, (3,), "points", "3-D points")
     x = [points[..., 0], points[..., 1], points[..., 2]]
-    q = _mat_vec(_entries(T), x)
+    q = mat_vec(entries(T), x)
     return jnp.stack([q[i] + T[..., i, 3] for i in range(3)], axis=-1)
 
 
@@ -326,7 +328,7 @@ def adjoint(T: jax.Array) -> jax.Array:
         (..., 6, 6) adjoint matrices, (omega, v) block order.
     """
     T = _check_mat(T)
-    R = _entries(T)  # the upper-left 3x3 block
+    R = entries(T)  # the upper-left 3x3 block
     px, py, pz = T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]
     # rows of [p] R: [p] = [[0, -pz, py], [pz, 0, -px], [-py, px, 0]]
     pR = [
@@ -367,15 +369,15 @@ def _q_block(xi: jax.Array) -> jax.Array:
     safe_sq = jnp.where(small, one, theta_sq)
     theta = jnp.sqrt(safe_sq)
     s, c = jnp.sin(theta), jnp.cos(theta)
-    _, c1, _ = _jacobian_coefficients(theta_sq)  # (t - sin t) / t^3
+    _, c1, _ = so3_jacobian_coefficients(theta_sq)  # (t - sin t) / t^3
     c2 = jnp.where(
         small,
-        _series(theta_sq, (1 / 24, -1 / 720, 1 / 40320, -1 / 3628800, 1 / 479001600)),
+        series(theta_sq, (1 / 24, -1 / 720, 1 / 40320, -1 / 3628800, 1 / 479001600)),
         (0.5 * safe_sq + c - 1.0) / (safe_sq * safe_sq),
     )
     c3 = jnp.where(
         small,
-        _series(theta_sq, (-1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800, -1 / 6227020800)),
+        series(theta_sq, (-1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800, -1 / 6227020800)),
         (theta - s - safe_sq * theta / 6.0) / (safe_sq * safe_sq * theta),
     )
     W, V = so3.hat(w), so3.hat(v)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxkin.lie._numerics import as_float, check_trailing
+from jaxkin.lie._numerics import PI, as_float, atan2, check_trailing, wrap_angle
 
 __all__ = [
     "compose",
@@ -34,25 +34,10 @@ __all__ = [
     "apply",
 ]
 
-_PI = 3.141592653589793
-
-
 def _check_rotation(R: jax.Array, name: str = "R") -> jax.Array:
     R = as_float(R)
     check_trailing(R, (2, 2), name, "2x2 rotation matrix")
     return R
-
-
-def _safe_arctan2(y: jax.Array, x: jax.Array) -> jax.Array:
-    """arctan2 whose gradient is 0 (not NaN) at y = x = 0."""
-    zero = (x == 0) & (y == 0)
-    x_safe = jnp.where(zero, jnp.ones_like(x), x)
-    return jnp.where(zero, jnp.zeros_like(y), jnp.arctan2(y, x_safe))
-
-
-def _wrap_pi(theta: jax.Array) -> jax.Array:
-    """Map an arctan2 result from [-pi, pi] to (-pi, pi] (only -pi itself moves)."""
-    return jnp.where(theta <= -_PI, -theta, theta)
 
 
 def hat(theta: jax.Array) -> jax.Array:
@@ -117,7 +102,7 @@ def log(R: jax.Array) -> jax.Array:
         ValueError: if `R` does not end in ``(2, 2)``.
     """
     R = _check_rotation(R)
-    return _wrap_pi(_safe_arctan2(R[..., 1, 0], R[..., 0, 0]))
+    return wrap_angle(atan2(R[..., 1, 0], R[..., 0, 0]))
 
 
 def from_angle(theta: jax.Array) -> jax.Array:
@@ -187,7 +172,7 @@ def project(M: jax.Array) -> jax.Array:
     """
     M = as_float(M)
     check_trailing(M, (2, 2), "M", "2x2 matrix")
-    theta = _safe_arctan2(M[..., 1, 0] - M[..., 0, 1], M[..., 0, 0] + M[..., 1, 1])
+    theta = atan2(M[..., 1, 0] - M[..., 0, 1], M[..., 0, 0] + M[..., 1, 1])
     return exp(theta)
 
 
@@ -256,7 +241,7 @@ def sample_uniform(key: jax.Array, shape: tuple[int, ...] = (), dtype=None) -> j
     """
     if dtype is None:
         dtype = jnp.result_type(float)
-    theta = jax.random.uniform(key, tuple(shape), dtype=dtype, minval=-_PI, maxval=_PI)
+    theta = jax.random.uniform(key, tuple(shape), dtype=dtype, minval=-PI, maxval=PI)
     return exp(theta)
 
 
