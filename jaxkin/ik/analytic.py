@@ -56,6 +56,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.lie import host
 from jaxkin.lie._numerics import PI, TWO_PI, atan2, safe_sqrt, wrap_angle
 
 __all__ = [
@@ -780,23 +781,10 @@ def _np(x) -> np.ndarray:
         ) from None
 
 
-def _inv(T: np.ndarray) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = T[:3, :3].T
-    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return out
-
-
 def _chain(robot, link: str) -> list[int]:
     """Joint indices (into robot.joints) of the moving joints above `link`, root first."""
     joints = [robot.link_joint[i] for i in robot.ancestors(link) if robot.link_joint[i] >= 0]
     return [j for j in joints if robot.joints[j].kind != "fixed"]
-
-
-def _rot_np(axis: np.ndarray, t: float) -> np.ndarray:
-    """Rodrigues' formula, host-side."""
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(t) * k + (1 - np.cos(t)) * (k @ k)
 
 
 def _np_chain(robot, link: str, q) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -823,9 +811,9 @@ def _np_chain(robot, link: str, q) -> tuple[np.ndarray, list[np.ndarray]]:
             frames.append(F)
             v = float(q[info.q_index[0]]) + off[j]
             if info.kind == "prismatic":
-                motion[:3, 3] = v * axis[j]
+                motion = host.trans(*(v * axis[j]))
             else:
-                motion[:3, :3] = _rot_np(axis[j], v)
+                motion = host.rot_axis(axis[j], v)
         T = F @ motion @ (Tc[j] if info.has_post else np.eye(4))
     return T, frames
 
@@ -858,30 +846,16 @@ def _dh_rows(robot, joints, kinds: str) -> tuple[list, np.ndarray]:
                 raise ValueError(f"joint {info.name!r}: a prismatic first joint is not supported")
             d = float(off[j])
             theta = float(np.arctan2(Tp[j][1, 0], Tp[j][0, 0]))
-            fixed = _rz4(theta)
-        if not np.allclose(post, _dh_post(a, alpha, d if kind == "R" else 0.0), atol=1e-9):
+            fixed = host.rot_z(theta)
+        want_post = host.dh_transform(a, alpha, d if kind == "R" else 0.0, 0.0)
+        if not np.allclose(post, want_post, atol=1e-9):
             raise ValueError(f"joint {info.name!r}: post-transform is not Tz(d) Tx(a) Rx(alpha)")
         if k == 0:
-            base = Tp[j] @ _inv(fixed)
+            base = Tp[j] @ host.inverse(fixed)
         elif not np.allclose(Tp[j], fixed, atol=1e-9):
             raise ValueError(f"joint {info.name!r}: origin is not a standard DH origin")
         rows.append((a, alpha, d, theta))
     return rows, base
-
-
-def _dh_post(a, alpha, d) -> np.ndarray:
-    T = np.eye(4)
-    c, s = np.cos(alpha), np.sin(alpha)
-    T[1:3, 1:3] = [[c, -s], [s, c]]
-    T[0, 3], T[2, 3] = a, d
-    return T
-
-
-def _rz4(t) -> np.ndarray:
-    T = np.eye(4)
-    c, s = np.cos(t), np.sin(t)
-    T[:2, :2] = [[c, -s], [s, c]]
-    return T
 
 
 def _dh_fk_np(rows, kinds: str, q) -> np.ndarray:
@@ -889,7 +863,7 @@ def _dh_fk_np(rows, kinds: str, q) -> np.ndarray:
     T = np.eye(4)
     for (a, alpha, d, th), kind, qi in zip(rows, kinds, q, strict=True):
         theta, dd = (qi + th, d) if kind == "R" else (th, qi + d)
-        T = T @ _rz4(theta) @ _dh_post(0.0, 0.0, dd) @ _dh_post(a, alpha, 0.0)
+        T = T @ host.dh_transform(a, alpha, dd, theta)
     return T
 
 
@@ -1058,7 +1032,7 @@ def _build_model(robot, link: str) -> AnalyticModel:
         T0, _ = _np_chain(robot, link, np.zeros(6))
         # Solver tool frame at the robot's q = 0, then the fixed tool transform to `link`.
         theta0 = (np.zeros(6) - offset) * sign
-        tool = _inv(base @ _dh_fk_np(rows, kinds, theta0)) @ T0
+        tool = host.inverse(base @ _dh_fk_np(rows, kinds, theta0)) @ T0
         model = AnalyticModel(
             family=family, params=params, base=base, tool=tool, sign=sign, offset=offset,
             lower=_np(robot.lower), upper=_np(robot.upper), link=link,
@@ -1162,7 +1136,7 @@ def analytic_ik(
     target = _check_target(target, "analytic_ik")
     model = analytic_model(robot, link)
     R, p = _split(target)
-    R, p = _apply_const(_inv(model.base), R, p, _inv(model.tool))
+    R, p = _apply_const(host.inverse(model.base), R, p, host.inverse(model.tool))
     sol = _SOLVERS[model.family](model.params, _assemble(R, p))
     dtype = target.dtype
     sign = jnp.asarray(model.sign, dtype)

@@ -41,6 +41,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from jaxkin.lie import host
 from jaxkin.model.robot import Robot, RobotBuilder
 
 __all__ = ["from_dh", "add_dh_chain"]
@@ -83,26 +84,6 @@ def _parse_joint_types(
             )
         kinds.append(kind)
     return kinds
-
-
-def _rot_x(t: float) -> np.ndarray:
-    c, s = np.cos(t), np.sin(t)
-    T = np.eye(4)
-    T[1:3, 1:3] = [[c, -s], [s, c]]
-    return T
-
-
-def _rot_z(t: float) -> np.ndarray:
-    c, s = np.cos(t), np.sin(t)
-    T = np.eye(4)
-    T[0:2, 0:2] = [[c, -s], [s, c]]
-    return T
-
-
-def _trans(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
-    return T
 
 
 def _column(values, n: int | None, name: str) -> np.ndarray:
@@ -199,16 +180,16 @@ def add_dh_chain(
         if convention == "standard":
             if revolute:
                 origin, offset = np.eye(4), theta[i]
-                post = _trans(z=d[i]) @ _trans(x=a[i]) @ _rot_x(alpha[i])
+                post = host.trans(z=d[i]) @ host.trans(x=a[i]) @ host.rot_x(alpha[i])
             else:
-                origin, offset = _rot_z(theta[i]), d[i]
-                post = _trans(x=a[i]) @ _rot_x(alpha[i])
+                origin, offset = host.rot_z(theta[i]), d[i]
+                post = host.trans(x=a[i]) @ host.rot_x(alpha[i])
         else:
-            fixed = _rot_x(alpha[i]) @ _trans(x=a[i])
+            fixed = host.rot_x(alpha[i]) @ host.trans(x=a[i])
             if revolute:
-                origin, offset = fixed @ _trans(z=d[i]), theta[i]
+                origin, offset = fixed @ host.trans(z=d[i]), theta[i]
             else:
-                origin, offset = fixed @ _rot_z(theta[i]), d[i]
+                origin, offset = fixed @ host.rot_z(theta[i]), d[i]
             post = None
         if i == 0:
             origin = B @ origin

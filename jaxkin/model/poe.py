@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.lie import se3, so3
+from jaxkin.lie import host, se3, so3
 from jaxkin.model.dh import _parse_joint_types
 from jaxkin.model.robot import Robot, RobotBuilder
 
@@ -33,22 +33,6 @@ _UNIT_TOL = 1e-6
 _PITCH_TOL = 1e-9
 
 _SCREW_KINDS = ("revolute", "continuous", "prismatic", "helical")
-
-
-def _adjoint_np(T: np.ndarray) -> np.ndarray:
-    R, p = T[:3, :3], T[:3, 3]
-    p_hat = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
-    Ad = np.zeros((6, 6))
-    Ad[:3, :3] = R
-    Ad[3:, 3:] = R
-    Ad[3:, :3] = p_hat @ R
-    return Ad
-
-
-def _translation(p) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = p
-    return T
 
 
 def _infer_kind(w: np.ndarray, v: np.ndarray, i: int, where: str) -> str:
@@ -149,7 +133,7 @@ def from_poe(
     n = S.shape[0]
     where = "B" if body else "screws"
     if body:
-        S = S @ _adjoint_np(M).T
+        S = S @ host.adjoint(M).T
     links = (
         ["base", *(f"link{i + 1}" for i in range(n)), "ee"]
         if link_names is None
@@ -206,7 +190,7 @@ def from_poe(
             kinds[i],
             links[i],
             links[i + 1],
-            origin=_translation(p - p_prev),
+            origin=host.trans(*(p - p_prev)),
             axis=axis,
             pitch=pitch,
             lower=lo[i],
@@ -216,7 +200,7 @@ def from_poe(
         )
         p_prev = p
     builder.add_joint(
-        f"{links[-1]}_joint", "fixed", links[n], links[n + 1], origin=_translation(-p_prev) @ M
+        f"{links[-1]}_joint", "fixed", links[n], links[n + 1], origin=host.trans(*(-p_prev)) @ M
     )
     return builder.build(dtype)
 

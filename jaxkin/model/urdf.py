@@ -38,6 +38,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import yourdfpy
 
+from jaxkin.lie import host
 from jaxkin.model.robot import Robot, RobotBuilder, _perpendicular, closest_names
 
 __all__ = ["load_urdf", "to_urdf"]
@@ -416,20 +417,6 @@ def _rpy(R: np.ndarray) -> tuple[float, float, float]:
     return roll, pitch, yaw
 
 
-def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
-    a = axis / np.linalg.norm(axis)
-    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    T = np.eye(4)
-    T[:3, :3] = np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
-    return T
-
-
-def _trans(p) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = p
-    return T
-
-
 def _num(x: float) -> str:
     x = float(x)
     if math.isinf(x):
@@ -571,7 +558,7 @@ def to_urdf(robot: Robot, *, name: str | None = None) -> str:
         elif kind in ("revolute", "continuous", "prismatic"):
             # A non-mimic offset commutes with the motion, so it joins the origin.
             if src is None and o != 0.0:
-                O = O @ (_trans(o * a) if kind == "prismatic" else _rot(a, o))
+                O = O @ (host.trans(*(o * a)) if kind == "prismatic" else host.rot_axis(a, o))
             last = end("frame")
             if src is not None:
                 lim = limit(None) if kind != "continuous" else None
@@ -584,7 +571,7 @@ def to_urdf(robot: Robot, *, name: str | None = None) -> str:
             # theta = s q_src + o (mimic) or q + o; the first joint carries theta itself.
             mimic = (src, s, o) if src is not None else None
             if src is None and o != 0.0:
-                O = O @ _rot(a if kind == "helical" else np.array([0.0, 0.0, 1.0]), o)
+                O = O @ host.rot_axis(a if kind == "helical" else np.array([0.0, 0.0, 1.0]), o)
             drive = src if src is not None else info.name
             mid = w.link(f"{info.name}__{'rotation' if kind == 'helical' else 'contact'}")
             first_axis = a if kind == "helical" else np.array([0.0, 0.0, 1.0])
@@ -599,7 +586,7 @@ def to_urdf(robot: Robot, *, name: str | None = None) -> str:
                 rp, rc = leaves["radius"][ji]
                 k = float(rp + rc)
                 c = k / float(rc) - 1.0
-                w.joint(w.fresh(f"{info.name}__spin"), "revolute", mid, last, _trans([k, 0, 0]),
+                w.joint(w.fresh(f"{info.name}__spin"), "revolute", mid, last, host.trans(k),
                         np.array([0.0, 0.0, 1.0]), limit(None), (drive, c * s, c * o))
             post(last)
         elif kind in ("cylindrical", "universal"):

@@ -29,6 +29,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from jaxkin.lie import host
 from jaxkin.model.dh import add_dh_chain, from_dh
 from jaxkin.model.poe import from_poe
 from jaxkin.model.robot import Robot, RobotBuilder, closest_names
@@ -49,33 +50,6 @@ __all__ = [
 
 _DEG = np.pi / 180.0
 _INCH = 0.0254
-
-
-def _rz(t: float) -> np.ndarray:
-    T = np.eye(4)
-    c, s = np.cos(t), np.sin(t)
-    T[:2, :2] = [[c, -s], [s, c]]
-    return T
-
-
-def _rx(t: float) -> np.ndarray:
-    T = np.eye(4)
-    c, s = np.cos(t), np.sin(t)
-    T[1:3, 1:3] = [[c, -s], [s, c]]
-    return T
-
-
-def _ry(t: float) -> np.ndarray:
-    T = np.eye(4)
-    c, s = np.cos(t), np.sin(t)
-    T[0, 0], T[0, 2], T[2, 0], T[2, 2] = c, s, -s, c
-    return T
-
-
-def _tr(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
-    return T
 
 
 # ---- Universal Robots UR5 -------------------------------------------------------------------
@@ -171,17 +145,17 @@ def panda(hand: bool = True, dtype=None) -> Robot:
         velocity=_PANDA_DQ_MAX,
         effort=_PANDA_TAU_MAX,
     )
-    flange = _tr(z=_PANDA_FLANGE_D)
+    flange = host.trans(z=_PANDA_FLANGE_D)
     b.add_joint("panda_joint8", "fixed", "panda_link7", "panda_link8", origin=flange)
     if hand:
-        hand_mount = _rz(-np.pi / 4)
+        hand_mount = host.rot_z(-np.pi / 4)
         b.add_joint("panda_hand_joint", "fixed", "panda_link8", "panda_hand", origin=hand_mount)
         b.add_joint(
             "panda_hand_tcp_joint",
             "fixed",
             "panda_hand",
             "panda_hand_tcp",
-            origin=_tr(z=_PANDA_TCP_Z),
+            origin=host.trans(z=_PANDA_TCP_Z),
         )
     return b.build(dtype)
 
@@ -319,28 +293,30 @@ def two_arm_torso(dtype=None) -> Robot:
     default end effector is "left_hand"; "right_hand" is the other.
     """
     b = RobotBuilder("two_arm_torso", root="base", source="jaxkin.robots.two_arm_torso")
-    b.add_joint("torso_yaw", "revolute", "base", "torso", origin=_tr(z=0.35),
+    b.add_joint("torso_yaw", "revolute", "base", "torso", origin=host.trans(z=0.35),
                 axis=(0, 0, 1), lower=-np.pi, upper=np.pi)
-    b.add_joint("chest_fixed", "fixed", "torso", "chest", origin=_tr(z=0.45))
-    b.add_joint("head_fixed", "fixed", "chest", "head", origin=_tr(z=0.2) @ _ry(0.2))
+    b.add_joint("chest_fixed", "fixed", "torso", "chest", origin=host.trans(z=0.45))
+    b.add_joint("head_fixed", "fixed", "chest", "head", origin=host.trans(z=0.2) @ host.rot_y(0.2))
     tilt = 15 * _DEG
     b.add_joint("left_shoulder_pitch", "revolute", "chest", "left_shoulder",
-                origin=_tr(y=0.22) @ _rx(-tilt), axis=(0, 1, 0), lower=-2.5, upper=2.5)
+                origin=host.trans(y=0.22) @ host.rot_x(-tilt), axis=(0, 1, 0),
+                lower=-2.5, upper=2.5)
     b.add_joint("left_shoulder_roll", "revolute", "left_shoulder", "left_upper_arm",
                 axis=(1, 0, 0), lower=-1.5, upper=1.5)
     b.add_joint("left_elbow", "revolute", "left_upper_arm", "left_forearm",
-                origin=_tr(x=0.3), axis=(0, 1, 0), lower=-2.5, upper=0.0)
+                origin=host.trans(x=0.3), axis=(0, 1, 0), lower=-2.5, upper=0.0)
     b.add_joint("left_wrist_roll", "revolute", "left_forearm", "left_wrist",
-                origin=_tr(x=0.25), axis=(1, 0, 0), lower=-np.pi, upper=np.pi)
-    b.add_joint("left_hand_fixed", "fixed", "left_wrist", "left_hand", origin=_tr(x=0.08))
+                origin=host.trans(x=0.25), axis=(1, 0, 0), lower=-np.pi, upper=np.pi)
+    b.add_joint("left_hand_fixed", "fixed", "left_wrist", "left_hand", origin=host.trans(x=0.08))
     b.add_joint("right_shoulder", "revolute", "chest", "right_shoulder_link",
-                origin=_tr(y=-0.22) @ _rx(tilt), axis=(0, 0.6, 0.8), lower=-2.5, upper=2.5)
+                origin=host.trans(y=-0.22) @ host.rot_x(tilt), axis=(0, 0.6, 0.8),
+                lower=-2.5, upper=2.5)
     b.add_joint("right_elbow", "revolute", "right_shoulder_link", "right_forearm",
-                origin=_tr(x=0.3), axis=(0, 1, 0), lower=-2.5, upper=0.0)
+                origin=host.trans(x=0.3), axis=(0, 1, 0), lower=-2.5, upper=0.0)
     b.add_joint("right_wrist", "revolute", "right_forearm", "right_wrist_link",
-                origin=_tr(x=0.25), axis=(0, 0, -1), lower=-1.5, upper=1.5)
+                origin=host.trans(x=0.25), axis=(0, 0, -1), lower=-1.5, upper=1.5)
     b.add_joint("right_hand_fixed", "fixed", "right_wrist_link", "right_hand",
-                origin=_tr(x=0.08) @ _rx(np.pi / 2))
+                origin=host.trans(x=0.08) @ host.rot_x(np.pi / 2))
     return b.build(dtype)
 
 
