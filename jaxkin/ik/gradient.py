@@ -1,7 +1,7 @@
 """Gradient-based IK with any optax optimiser, for costs beyond the pose (STYLE.md section 7).
 
 The objective of each element is 0.5 |W r(q)|^2 + cost(robot, q): the weighted pose residual of
-`jaxkin.ik._problem` plus the caller's cost on one configuration (collision margins, joint
+`jaxkin.ik.problem` plus the caller's cost on one configuration (collision margins, joint
 centring, a learned prior...). The optimiser state is per element (the optax `init` and
 `update` are vmapped), so a target's iterates never depend on the others in the batch even for
 optimisers that normalise by a global norm. After every update q is projected onto the limits
@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from jaxkin.ik import _problem as P
+from jaxkin.ik import problem as P
 
 __all__ = ["default_optimizer", "gradient_loop"]
 

@@ -24,8 +24,8 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from jaxkin.ik import _linalg
-from jaxkin.ik import _problem as P
+from jaxkin.ik import linalg
+from jaxkin.ik import problem as P
 
 __all__ = ["attach"]
 
@@ -58,6 +58,6 @@ def _attach_jvp(links, primals, tangents):
     J = J * (~active)[:, None, :].astype(dtype)
     scale = jnp.sum(J * J, axis=(-1, -2)) / n
     lam = (1e3 * jnp.finfo(dtype).eps * scale + jnp.finfo(dtype).tiny).astype(dtype)
-    dq = _linalg.damped_step(J, dr, lam)  # -(J^T J + lam I)^-1 J^T dr
+    dq = linalg.damped_step(J, dr, lam)  # -(J^T J + lam I)^-1 J^T dr
     dq = dq * (~active).astype(dtype)
     return q_star, dq

@@ -29,9 +29,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxkin.ik import _linalg
-from jaxkin.ik import _problem as P
-from jaxkin.kinematics.jacobian import _change_frame
+from jaxkin.ik import linalg
+from jaxkin.ik import problem as P
 from jaxkin.lie import se3
 from jaxkin.lie._numerics import is_float64
 from jaxkin.model.robot import Robot
@@ -75,8 +74,7 @@ def _evaluate(robot, q, target, links, method):
         r, J = P.residual_and_jacobian(robot, q, target, links)
         return _Eval(r, J, r)
     # Newton-Raphson, MR 6.2: body twist V_b = log(T_sb^-1 T_sd) and the body Jacobian J_b.
-    T, J_s = P.poses_and_space_jacobians(robot, q, links)
-    J_b = _change_frame(J_s, T, "body")
+    T, J_b = P.poses_and_body_jacobians(robot, q, links)
     bottom = jnp.broadcast_to(jnp.array([0, 0, 0, 1], q.dtype), (*T.shape[:2], 1, 4))
     T4 = jnp.concatenate([T, bottom], axis=-2)
     V_b = se3.log(se3.inverse(T4) @ target)
@@ -131,19 +129,19 @@ def newton_loop(
         rw = (ev.step_r * w).reshape(N, m)
         # Active set of the bounds: a coordinate on a limit whose descent direction points out
         # of the box leaves the step, so the others compensate instead of stalling the clip.
-        g = _linalg.rmatvec(Jw, rw)  # gradient of the cost
+        g = linalg.rmatvec(Jw, rw)  # gradient of the cost
         active = ~wrap & (((state.q <= lo) & (g > 0)) | ((state.q >= hi) & (g < 0)))
         Jw = Jw * (~active)[:, None, :].astype(dtype)
         if method == "lm":
             lam = state.lam * (1.0 + LAM_COST * state.cost)  # scale-aware: larger far from target
-            dq = _linalg.damped_step(Jw, rw, lam)
+            dq = linalg.damped_step(Jw, rw, lam)
         else:
-            dq = _linalg.damped_step(Jw, rw, jnp.full((N,), pinv_eps, dtype))
+            dq = linalg.damped_step(Jw, rw, jnp.full((N,), pinv_eps, dtype))
         if nullspace is not None and m < n:
             # Null-space steps only from configurations that meet the task; the next step is
             # then a plain one that removes their second-order drift from the task.
             grad_h = nullspace[1](state.q)
-            dq_ns = -nullspace_gain * _linalg.nullspace_apply(Jw, grad_h, pinv_eps)
+            dq_ns = -nullspace_gain * linalg.nullspace_apply(Jw, grad_h, pinv_eps)
             big = jnp.max(jnp.abs(dq_ns), axis=-1, keepdims=True)
             dq_ns = dq_ns * jnp.minimum(1.0, NULLSPACE_MAX_STEP / jnp.maximum(big, 1e-30))
             dq = dq + jnp.where(state.conv[:, None], dq_ns, 0.0)

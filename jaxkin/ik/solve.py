@@ -20,10 +20,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxkin.ik import _problem as P
 from jaxkin.ik import gradient as _gradient
 from jaxkin.ik import implicit as _implicit
 from jaxkin.ik import numerical as _numerical
+from jaxkin.ik import problem as P
 from jaxkin.model.robot import Robot
 
 __all__ = ["IKResult", "solve_ik"]

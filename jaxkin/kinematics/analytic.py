@@ -66,7 +66,8 @@ from jaxkin.kinematics.fk import _pack, _prepare, link_pose
 from jaxkin.kinematics.jacobian import _change_frame, _space_columns
 from jaxkin.lie import rotations, so3
 from jaxkin.lie._numerics import as_float, check_trailing
-from jaxkin.lie.rotations import _axis_matrix, _parse_seq
+from jaxkin.lie.rotations import axis_matrix as _axis_matrix
+from jaxkin.lie.rotations import parse_sequence as _parse_seq
 from jaxkin.model.robot import Robot
 
 __all__ = [

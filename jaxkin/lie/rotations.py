@@ -109,6 +109,8 @@ __all__ = [
     "euler_to_quat",
     "quat_to_euler",
     "EULER_SEQUENCES",
+    "parse_sequence",
+    "axis_matrix",
 ]
 
 #: The 12 axis sequences accepted by the Euler functions (either case, see module docstring).
@@ -621,8 +623,17 @@ def quat_to_rotvec(q: jax.Array) -> jax.Array:
 # --------------------------------------------------------------------------------------------
 
 
-def _parse_seq(seq, extrinsic: bool | None) -> tuple[tuple[int, int, int], bool]:
-    """Validate `seq`; return its axis indices (as written) and whether it is extrinsic."""
+def parse_sequence(seq, extrinsic: bool | None) -> tuple[tuple[int, int, int], bool]:
+    """Validate an Euler axis sequence; return its axis indices and whether it is extrinsic.
+
+    Args:
+        seq: one of `EULER_SEQUENCES`; upper case intrinsic, lower case extrinsic (scipy).
+        extrinsic: if not None, overrides the case of `seq`.
+    Returns:
+        ((i, j, k), extrinsic): axis indices 0 = x, 1 = y, 2 = z in the order written.
+    Raises:
+        ValueError: for anything that is not one of the 12 sequences in one case.
+    """
     ok = isinstance(seq, str) and len(seq) == 3 and (seq.isupper() or seq.islower())
     if ok and seq.upper() in EULER_SEQUENCES:
         ext = seq.islower() if extrinsic is None else bool(extrinsic)
@@ -633,7 +644,15 @@ def _parse_seq(seq, extrinsic: bool | None) -> tuple[tuple[int, int, int], bool]
     )
 
 
-def _axis_matrix(axis: int, theta: jax.Array) -> jax.Array:
+def axis_matrix(axis: int, theta: jax.Array) -> jax.Array:
+    """Rotation about coordinate axis `axis` (0 = x, 1 = y, 2 = z) by theta (radians).
+
+    Args:
+        axis: 0, 1 or 2 (a Python int).
+        theta: (...) angles.
+    Returns:
+        (..., 3, 3) rotation matrices in the dtype of `theta`.
+    """
     c, s = jnp.cos(theta), jnp.sin(theta)
     o, z = jnp.ones_like(theta), jnp.zeros_like(theta)
     if axis == 0:
@@ -673,9 +692,9 @@ def euler_to_matrix(angles: jax.Array, seq: str, *, extrinsic: bool | None = Non
         Handbook of Robotics §1.2.2, Table 1.1 (Z-Y-X Euler and X-Y-Z fixed angles);
         Modern Robotics Appendix B.1-B.2.
     """
-    axes, ext = _parse_seq(seq, extrinsic)
+    axes, ext = parse_sequence(seq, extrinsic)
     angles = _arg(angles, (3,), "angles", "three Euler angles in the order of seq")
-    m = [_axis_matrix(axes[n], angles[..., n]) for n in range(3)]
+    m = [axis_matrix(axes[n], angles[..., n]) for n in range(3)]
     return m[2] @ m[1] @ m[0] if ext else m[0] @ m[1] @ m[2]
 
 
@@ -693,7 +712,7 @@ def euler_to_quat(angles: jax.Array, seq: str, *, extrinsic: bool | None = None)
     Raises:
         ValueError: for an invalid `seq` or a wrong trailing shape of `angles`.
     """
-    axes, ext = _parse_seq(seq, extrinsic)
+    axes, ext = parse_sequence(seq, extrinsic)
     angles = _arg(angles, (3,), "angles", "three Euler angles in the order of seq")
     q = [_axis_quat(axes[n], angles[..., n]) for n in range(3)]
     if ext:
@@ -730,7 +749,7 @@ def quat_to_euler(q: jax.Array, seq: str, *, extrinsic: bool | None = None) -> j
         Bernardes & Viollet, PLoS ONE 17(11) e0276302 (2022); Handbook of Robotics §1.2.2,
         Table 1.2 (rotation matrix -> Z-Y-X Euler / X-Y-Z fixed angles).
     """
-    axes, ext = _parse_seq(seq, extrinsic)
+    axes, ext = parse_sequence(seq, extrinsic)
     q = _quat(q)
     i, j, k = axes if ext else axes[::-1]
     proper = i == k
@@ -784,5 +803,5 @@ def matrix_to_euler(R: jax.Array, seq: str, *, extrinsic: bool | None = None) ->
     References:
         Handbook of Robotics §1.2.2, Table 1.2.
     """
-    _parse_seq(seq, extrinsic)
+    parse_sequence(seq, extrinsic)
     return quat_to_euler(matrix_to_quat(_mat(R)), seq, extrinsic=extrinsic)

@@ -44,7 +44,7 @@ import numpy as np
 from jaxkin.lie import host
 from jaxkin.model.robot import Robot, RobotBuilder
 
-__all__ = ["from_dh", "add_dh_chain"]
+__all__ = ["from_dh", "add_dh_chain", "parse_joint_types"]
 
 _KIND_ALIASES = {
     "r": "revolute",
@@ -58,7 +58,7 @@ _KIND_ALIASES = {
 }
 
 
-def _parse_joint_types(
+def parse_joint_types(
     joint_types: str | Sequence[str] | None, n: int, allowed: Sequence[str], where: str
 ) -> list[str]:
     """Per-joint kinds from a string like "RRPRRR" or a list of letters / kind names.
@@ -161,7 +161,7 @@ def add_dh_chain(
     alpha = _column(alpha, n, "alpha")
     d = _column(d, n, "d")
     theta = np.zeros(n) if theta_offset is None else _column(theta_offset, n, "theta_offset")
-    kinds = _parse_joint_types(joint_types, n, ("revolute", "prismatic"), "joint_types")
+    kinds = parse_joint_types(joint_types, n, ("revolute", "prismatic"), "joint_types")
     links = [f"link{i + 1}" for i in range(n)] if link_names is None else list(link_names)
     names = [f"joint{i + 1}" for i in range(n)] if joint_names is None else list(joint_names)
     if len(links) != n:

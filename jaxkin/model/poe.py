@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin.lie import host, se3, so3
-from jaxkin.model.dh import _parse_joint_types
+from jaxkin.model.dh import parse_joint_types
 from jaxkin.model.robot import Robot, RobotBuilder
 
 __all__ = ["from_poe", "to_poe", "poe_coordinates"]
@@ -151,7 +151,7 @@ def from_poe(
     if joint_types is None:
         kinds = inferred
     else:
-        kinds = _parse_joint_types(joint_types, n, _SCREW_KINDS, "joint_types")
+        kinds = parse_joint_types(joint_types, n, _SCREW_KINDS, "joint_types")
         for i, (k, k0) in enumerate(zip(kinds, inferred, strict=True)):
             if (k == "continuous" and k0 == "revolute") or k == k0:
                 continue

@@ -297,7 +297,7 @@ def _unit(v, where: str, what: str = "axis") -> np.ndarray:
     return v / n
 
 
-def _perpendicular(a: np.ndarray) -> np.ndarray:
+def perpendicular(a: np.ndarray) -> np.ndarray:
     """A unit vector perpendicular to unit `a`, chosen deterministically."""
     e = np.eye(3)[int(np.argmin(np.abs(a)))]
     u = e - a * (a @ e)
@@ -404,7 +404,7 @@ class RobotBuilder:
         moving_axis = dof > 0 and kind != "free" and axis is not None
         a = _unit(axis, where) if moving_axis else np.array([0.0, 0.0, 1.0])
         if kind in ("universal", "planar"):
-            a2 = _perpendicular(a) if axis2 is None else _unit(axis2, where, "second axis")
+            a2 = perpendicular(a) if axis2 is None else _unit(axis2, where, "second axis")
             if abs(a2 @ a) > 1e-9:
                 raise ValueError(f"{where}: second axis must be perpendicular to the first")
         else:

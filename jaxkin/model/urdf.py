@@ -39,7 +39,7 @@ import numpy as np
 import yourdfpy
 
 from jaxkin.lie import host
-from jaxkin.model.robot import Robot, RobotBuilder, _perpendicular, closest_names
+from jaxkin.model.robot import Robot, RobotBuilder, closest_names, perpendicular
 
 __all__ = ["load_urdf", "to_urdf"]
 
@@ -603,7 +603,7 @@ def to_urdf(robot: Robot, *, name: str | None = None) -> str:
         elif kind == "planar":
             u = leaves["axis2"][ji]
             exact = tuple(abs(v) for v in a) in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-            if exact and np.array_equal(u, _perpendicular(a)):
+            if exact and np.array_equal(u, perpendicular(a)):
                 last = end("frame")
                 w.joint(info.name, "planar", parent, last, O, a)
                 post(last)

@@ -1,5 +1,9 @@
 """The IK problem shared by every numerical method: residual, its Jacobian, limits and seeds.
 
+Internal module shared by the IK solvers (`jaxkin.ik.solve`, `numerical`, `gradient`,
+`implicit`): its names are public so that the solvers can import them, but it is not part of
+jaxkin's API.
+
 For each target link l with target pose T_d = (R_d, p_d) and current pose (R, p), the residual
 is expressed in the target frame (so per-axis weights mean "about/along the target's axes"):
 
@@ -139,6 +143,12 @@ def poses_and_space_jacobians(robot: Robot, q: jax.Array, links):
     N = q.shape[0]
     T = jnp.stack([jnp.broadcast_to(W, (N, 3, 4)) for W, _ in per_link], axis=1)
     return T, jnp.stack([J for _, J in per_link], axis=1)
+
+
+def poses_and_body_jacobians(robot: Robot, q: jax.Array, links):
+    """Poses (N, L, 3, 4) and body Jacobians (N, L, 6, n) of `links`, from one FK pass."""
+    T, J_s = poses_and_space_jacobians(robot, q, links)
+    return T, _change_frame(J_s, T, "body")
 
 
 def residual_and_jacobian(robot: Robot, q: jax.Array, target: jax.Array, links):

@@ -1,5 +1,8 @@
 """Small batched linear algebra for the IK loops, written out component by component.
 
+Internal module shared by the IK solvers (`jaxkin.ik.numerical`, `jaxkin.ik.implicit`): its
+names are public so that the solvers can import them, but it is not part of jaxkin's API.
+
 XLA:CPU runs batched LAPACK calls on (N, 7, 7) systems one matrix at a time; for the small
 systems of IK (k <= 12) an unrolled Cholesky over (N,) component arrays vectorises instead and
 is several times faster. Larger systems use jnp.linalg.
