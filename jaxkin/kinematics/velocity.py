@@ -117,21 +117,75 @@ def damped(J: jax.Array, V: jax.Array, damping=None, *, threshold: float = 0.05,
     return _mv(jnp.swapaxes(J, -1, -2), y)
 
 
-def weighted(J: jax.Array, V: jax.Array, W: jax.Array) -> jax.Array:
+def _fits(shape: tuple[int, ...], batch: tuple[int, ...]) -> bool:
+    try:
+        jnp.broadcast_shapes(shape, batch)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_diagonal(W: jax.Array, J: jax.Array, diagonal: bool | None) -> bool:
+    """Which reading of the weight `W` applies to J (..., m, n): True = diagonal (..., n).
+
+    With `diagonal` None: W with one axis fewer than J whose leading axes broadcast with J's
+    batch is diagonal (one weight vector per Jacobian, like V); otherwise W ending in (n, n)
+    is a full matrix, and any other W ending in n is diagonal. Raises ValueError naming the
+    shapes when no reading fits.
+    """
+    n, batch = J.shape[-1], J.shape[:-2]
+    as_diag = W.ndim >= 1 and W.shape[-1] == n and _fits(W.shape[:-1], batch)
+    as_full = W.ndim >= 2 and W.shape[-2:] == (n, n) and _fits(W.shape[:-2], batch)
+    given = diagonal
+    if diagonal is None:
+        diagonal = (as_diag and W.ndim == J.ndim - 1) or not as_full
+    if as_diag if diagonal else as_full:
+        return diagonal
+    want = f"(..., {n})" if diagonal else f"(..., {n}, {n})"
+    if given is None:
+        want = f"(..., {n}) or (..., {n}, {n})"
+    raise ValueError(
+        f"W: expected {want} joint-space weights whose batch axes broadcast with J's "
+        f"{tuple(batch)}, got {tuple(W.shape)}"
+    )
+
+
+def weighted(J: jax.Array, V: jax.Array, W: jax.Array, *, diagonal: bool | None = None
+             ) -> jax.Array:
     """Weighted pseudo-inverse qdot = W^-1 J^T (J W^-1 J^T)^-1 V, minimising qdot^T W qdot.
+
+    The weight may be shared by the whole batch or given per element: its leading axes
+    broadcast against J's and V's, e.g. J (3, 6, 7) with W (7,), (7, 7), (3, 7) or
+    (3, 7, 7).
 
     Args:
         J: (..., m, n) Jacobian of full row rank.
         V: (..., m) twist.
-        W: (..., n, n) symmetric positive-definite weight, or (..., n) diagonal weights.
+        W: joint-space weight: (..., n, n) symmetric positive-definite matrices or (..., n)
+            positive diagonal weights.
+        diagonal: how to read a W that fits both shapes (e.g. W (7, 7) for J (7, 6, 7)):
+            True for a batch of diagonal weights, False for one full matrix. None (default)
+            reads W with one axis fewer than J as diagonal weights (one row per element,
+            shaped like V), otherwise a W ending in (n, n) as a matrix.
+    Returns:
+        (..., n) joint velocities, batch axes broadcast over J, V and W.
+    Raises:
+        ValueError: if W fits neither shape (the message names both shapes).
     """
     J, V = _check(J, V)
     W = jnp.asarray(W, J.dtype)
-    Winv = 1.0 / W if W.ndim == J.ndim - 1 else None
-    JWinv = J * Winv[..., None, :] if Winv is not None else jnp.swapaxes(
-        jnp.linalg.solve(W, jnp.swapaxes(J, -1, -2)), -1, -2)
-    A = JWinv @ jnp.swapaxes(J, -1, -2)
-    y = jnp.linalg.solve(A, V[..., None])[..., 0]
+    Jt = jnp.swapaxes(J, -1, -2)
+    if _is_diagonal(W, J, diagonal):
+        JWinv = J * (1.0 / W)[..., None, :]
+    else:
+        batch = jnp.broadcast_shapes(W.shape[:-2], J.shape[:-2])
+        n, m = J.shape[-1], J.shape[-2]
+        Wb = jnp.broadcast_to(W, (*batch, n, n))
+        JWinv = jnp.swapaxes(jnp.linalg.solve(Wb, jnp.broadcast_to(Jt, (*batch, n, m))), -1, -2)
+    A = JWinv @ Jt
+    Vb = jnp.broadcast_to(V, (*jnp.broadcast_shapes(A.shape[:-2], V.shape[:-1]), V.shape[-1]))
+    Ab = jnp.broadcast_to(A, (*Vb.shape[:-1], *A.shape[-2:]))
+    y = jnp.linalg.solve(Ab, Vb[..., None])[..., 0]
     return _mv(jnp.swapaxes(JWinv, -1, -2), y)
 
 
