@@ -107,18 +107,6 @@ def _q(robot, B: int, dtype, seed: int = 0):
     return jnp.asarray(rng.uniform(lo, hi, size=(B, robot.num_joints)), dtype)
 
 
-def _solve_ik():
-    import jaxkin
-
-    fn = getattr(jaxkin, "solve_ik", None)
-    if fn is None:
-        try:
-            from jaxkin.ik.solve import solve_ik as fn
-        except ImportError:
-            return None
-    return fn
-
-
 # ---- sections --------------------------------------------------------------------------------
 
 
@@ -134,7 +122,6 @@ def section_batch(args) -> list[dict]:
     batches = (1, 10, 100, 1000, 10_000, 100_000) if args.quick else \
         (1, 10, 100, 1000, 10_000, 100_000, 1_000_000)
     ik_batches = (1, 10, 100, 1000) if args.quick else (1, 10, 100, 1000, 10_000)
-    solve_ik = _solve_ik()
     ops = {
         "fk (all links)": lambda q: jaxkin.forward_kinematics(robot, q),
         "jacobian (ee)": lambda q: jaxkin.jacobian(robot, q, ee),
@@ -146,18 +133,17 @@ def section_batch(args) -> list[dict]:
             s = timeit(fn, q, repeats=max(3, args.repeats if B <= 10_000 else 3), warmup=1)
             rows.append({"op": op, "B": B, "ms": s["median_s"] * 1e3,
                          "ns/config": s["median_s"] / B * 1e9, "compile_s": s["compile_s"]})
-    if solve_ik is not None:
-        targets_q = _q(robot, max(ik_batches), jnp.float32, seed=1)
-        for B in ik_batches:
-            T = jax.device_put(jaxkin.link_pose(robot, targets_q[:B], ee))
+    targets_q = _q(robot, max(ik_batches), jnp.float32, seed=1)
+    for B in ik_batches:
+        T = jax.device_put(jaxkin.link_pose(robot, targets_q[:B], ee))
 
-            def ik(T):
-                r = solve_ik(robot, T, ee, key=jax.random.PRNGKey(0), restarts=2)
-                return r.q, r.success
+        def ik(T):
+            r = jaxkin.solve_ik(robot, T, ee, key=jax.random.PRNGKey(0), restarts=2)
+            return r.q, r.success
 
-            s = timeit(ik, T, repeats=3, warmup=1)
-            rows.append({"op": "solve_ik (lm, 2 restarts)", "B": B, "ms": s["median_s"] * 1e3,
-                         "ns/config": s["median_s"] / B * 1e9, "compile_s": s["compile_s"]})
+        s = timeit(ik, T, repeats=3, warmup=1)
+        rows.append({"op": "solve_ik (lm, 2 restarts)", "B": B, "ms": s["median_s"] * 1e3,
+                     "ns/config": s["median_s"] / B * 1e9, "compile_s": s["compile_s"]})
     print("\n## Time vs batch size (Panda, float32)\n")
     print_table(rows, ["op", "B", "ms", "ns/config", "compile_s"])
     return rows
@@ -207,7 +193,6 @@ def section_compile(args) -> list[dict]:
 
     import jaxkin
 
-    solve_ik = _solve_ik()
     rows = []
     for name, robot, ee in (("panda", jaxkin.robots.panda(), "panda_hand_tcp"),
                             ("humanoid (31 DOF)", jaxkin.load_urdf(humanoid_urdf()),
@@ -216,9 +201,8 @@ def section_compile(args) -> list[dict]:
         T = jaxkin.link_pose(robot, q[:64], ee)
         ops = [("fk", lambda q, r=robot: jaxkin.forward_kinematics(r, q), q),
                ("jacobian", lambda q, r=robot, e=ee: jaxkin.jacobian(r, q, e), q)]
-        if solve_ik is not None:
-            ops.append(("solve_ik", lambda T, r=robot, e=ee: solve_ik(
-                r, T, e, key=jax.random.PRNGKey(0)).q, T))
+        ops.append(("solve_ik", lambda T, r=robot, e=ee: jaxkin.solve_ik(
+            r, T, e, key=jax.random.PRNGKey(0)).q, T))
         for op, fn, x in ops:
             t0 = time.perf_counter()
             _fresh_jit(fn).lower(x).compile()
@@ -357,28 +341,26 @@ def section_accuracy(args) -> list[dict]:
         rows.append({"robot": name, "links": robot.num_links, "reach_m": reach,
                      "fk_pos_err_max_m": pos.max(), "fk_pos_err_median_m": np.median(pos),
                      "fk_rot_err_max_rad": ang.max()})
-    solve_ik = _solve_ik()
     ik_rows = []
-    if solve_ik is not None:
-        for name in ("panda", "ur5"):
-            robot = jaxkin.robots.get(name)
-            ee = jaxkin.robots.end_effector(name)
-            M = 64 if args.quick else 256
-            q = _q(robot, M, jnp.float64, seed=3)
-            T = jaxkin.link_pose(robot, q, ee)
-            for dtype in (jnp.float64, jnp.float32):
-                robot_d = robot.astype(dtype)
-                r = jax.jit(lambda T, rb=robot_d, e=ee: solve_ik(
-                    rb, T, e, key=jax.random.PRNGKey(0)))(T.astype(dtype))
-                # Errors of the returned q, evaluated in float64.
-                Tq = np.asarray(jaxkin.link_pose(robot, jnp.asarray(r.q, jnp.float64), ee))
-                pos = np.linalg.norm(Tq[..., :3, 3] - np.asarray(T)[..., :3, 3], axis=-1)
-                ok = np.asarray(r.success)
-                ik_rows.append({"robot": name, "dtype": jnp.dtype(dtype).name,
-                                "success": ok.mean(),
-                                "pos_err_max_m (successes)": pos[ok].max() if ok.any() else None,
-                                "reported_pos_err_max": float(np.max(np.asarray(
-                                    r.position_error)[ok])) if ok.any() else None})
+    for name in ("panda", "ur5"):
+        robot = jaxkin.robots.get(name)
+        ee = jaxkin.robots.end_effector(name)
+        M = 64 if args.quick else 256
+        q = _q(robot, M, jnp.float64, seed=3)
+        T = jaxkin.link_pose(robot, q, ee)
+        for dtype in (jnp.float64, jnp.float32):
+            robot_d = robot.astype(dtype)
+            r = jax.jit(lambda T, rb=robot_d, e=ee: jaxkin.solve_ik(
+                rb, T, e, key=jax.random.PRNGKey(0)))(T.astype(dtype))
+            # Errors of the returned q, evaluated in float64.
+            Tq = np.asarray(jaxkin.link_pose(robot, jnp.asarray(r.q, jnp.float64), ee))
+            pos = np.linalg.norm(Tq[..., :3, 3] - np.asarray(T)[..., :3, 3], axis=-1)
+            ok = np.asarray(r.success)
+            ik_rows.append({"robot": name, "dtype": jnp.dtype(dtype).name,
+                            "success": ok.mean(),
+                            "pos_err_max_m (successes)": pos[ok].max() if ok.any() else None,
+                            "reported_pos_err_max": float(np.max(np.asarray(
+                                r.position_error)[ok])) if ok.any() else None})
     print(f"\n## float32 vs float64 FK error ({N} configurations within the limits)\n")
     print_table(rows, ["robot", "links", "reach_m", "fk_pos_err_max_m", "fk_pos_err_median_m",
                        "fk_rot_err_max_rad"])

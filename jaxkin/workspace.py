@@ -43,6 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.ik.solve import solve_ik
 from jaxkin.kinematics import manipulability as manip
 from jaxkin.kinematics.fk import forward_kinematics, link_pose
 from jaxkin.kinematics.jacobian import jacobian
@@ -502,15 +503,6 @@ def orientation_set(num_directions: int = 20, num_rolls: int = 6) -> np.ndarray:
     return np.stack([x, y, zz], axis=-1).reshape(-1, 3, 3)
 
 
-def _solver():
-    import jaxkin
-
-    solve = getattr(jaxkin, "solve_ik", None)
-    if solve is None:  # not re-exported yet
-        from jaxkin.ik import solve_ik as solve
-    return solve
-
-
 def _freeze(v):
     """Arrays and lists as nested tuples, so IK options can be static jit arguments."""
     if isinstance(v, np.ndarray | jax.Array | list):
@@ -521,7 +513,7 @@ def _freeze(v):
 
 @functools.partial(jax.jit, static_argnames=("link", "options"))
 def _ik_success(robot, targets, key, *, link, options):
-    return _solver()(robot, targets, link, key=key, **dict(options)).success
+    return solve_ik(robot, targets, link, key=key, **dict(options)).success
 
 
 def capability_index(

@@ -24,10 +24,9 @@ from jaxkin.ik import problem as P
 __all__ = ["default_optimizer", "gradient_loop"]
 
 
-def default_optimizer(max_iters: int) -> optax.GradientTransformation:
+def default_optimizer() -> optax.GradientTransformation:
     """L-BFGS with optax's zoom line search: curvature-aware, so it reaches pose tolerances
     on the ill-conditioned pose residual where Adam stalls at millimetres."""
-    del max_iters
     return optax.lbfgs()
 
 
@@ -41,7 +40,7 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
     """Run the optax loop on a flattened batch: target (N, L, 4, 4), q_init (N, n)."""
     N, n = q_init.shape
     lo, hi, wrap = P.limits(robot)
-    opt = optimizer if optimizer is not None else default_optimizer(max_iters)
+    opt = optimizer if optimizer is not None else default_optimizer()
     extra = _needs_value(opt)
 
     def objective(q1, tgt1):  # one element: q1 (n,), tgt1 (L, 4, 4)

@@ -19,8 +19,8 @@ _UNROLL_MAX = 12
 def gram(X: jax.Array, rows: bool) -> jax.Array:
     """X X^T (rows=True) or X^T X for X (N, m, n), as (N, k, k).
 
-    Written as a broadcast product reduced over the shared axis: on XLA:CPU this is about
-    twice as fast as component-wise sums and six times faster than a batched dot.
+    Written as a broadcast product reduced over the shared axis: on XLA:CPU this beats both
+    component-wise sums and a batched dot (benchmarks/bench_ik.py times the IK loop).
     """
     if rows:
         return jnp.sum(X[:, :, None, :] * X[:, None, :, :], axis=-1)

@@ -78,12 +78,9 @@ def _secondary(nullspace, robot: Robot, links):
         def h(q1):
             J = jacobian(robot, q1, links[0], "world_aligned")
             return -jnp.log(yoshikawa(J) + jnp.finfo(q1.dtype).eps)
-    elif callable(nullspace):
+    else:  # a callable cost(robot, q): solve_ik has validated the option
         def h(q1):
             return nullspace(robot, q1)
-    else:
-        raise ValueError(f"nullspace: expected None, 'centering', 'manipulability' or a "
-                         f"callable cost(robot, q), got {nullspace!r}")
     return jax.vmap(h), jax.vmap(jax.grad(h))
 
 
@@ -248,8 +245,8 @@ def solve_ik(
             0.05 rad per coordinate and iteration).
         cost: method="gradient" only: a callable cost(robot, q) -> scalar on one
             configuration, added to the pose error.
-        optimizer: method="gradient" only: an optax GradientTransformation (default Adam with
-            a decaying step).
+        optimizer: method="gradient" only: an optax GradientTransformation (default
+            `optax.lbfgs()`, L-BFGS with a zoom line search).
         seed_pool: size of the pool of uniform samples (drawn from `key`) whose FK poses are
             matched to each target to choose its seeds and re-seeds, nearest first; 0 seeds
             with plain uniform samples.

@@ -91,11 +91,11 @@ def series(x, coeffs):
 
 # Vectorisable sin/cos and atan2.
 #
-# XLA's CPU backend evaluates sin, cos and atan2 with scalar library calls (10-25 ns per
-# element), which dominate exp and log on large batches; the polynomial forms below compile to
-# plain arithmetic that fuses and vectorises. The coefficients are Chebyshev fits computed for
-# jaxkin with mpmath.chebyfit (50 digits), low order first; the shorter sets serve float32
-# (and narrower types, which are evaluated in float32), the longer ones float64.
+# XLA's CPU backend evaluates sin, cos and atan2 with scalar library calls, which dominate exp
+# and log on large batches (benchmarks/bench_lie.py times exp and log); the polynomial forms
+# below compile to plain arithmetic that fuses and vectorises. The coefficients are Chebyshev
+# fits computed for jaxkin with mpmath.chebyfit (50 digits), low order first; the shorter sets
+# serve float32 (and narrower types, which are evaluated in float32), the longer ones float64.
 #
 #   sin r = r + r z S(z), cos r = 1 - z/2 + z^2 C(z), z = r^2, |r| <= pi/4:
 #     relative error 1.7e-11 / 1.3e-17 (S), absolute 8.9e-13 / 4.9e-19 (C).
