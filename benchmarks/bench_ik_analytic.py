@@ -4,7 +4,7 @@ What is timed, per batch size B (float32 unless ``--dtype float64``, jitted, com
 measured apart with `_harness.timeit`; targets are FK poses of uniform random
 configurations, numpy seed 0):
 
-* ``ur5``: `jaxkin.ik.analytic.analytic_ik(jaxkin.robots.ur5(), T)`: 8 solutions, base/tool
+* ``ur5``: `jaxkin.ik.closed_form.analytic_ik(jaxkin.robots.ur5(), T)`: 8 solutions, base/tool
   frames of MR Example 4.5's model mapped onto the UR DH solver, joint limits applied;
 * ``puma560``: `analytic_ik(jaxkin.robots.puma560(), T)`: 8 solutions (OPW special case);
 * ``opw_kr6``: `opw_ik(KUKA_KR6_R700_SIXX, T)`: 8 solutions, no limits;
@@ -63,7 +63,7 @@ def _peer_rows(batches, repeats: int) -> list[dict]:
     import numpy as np
 
     import jaxkin
-    from jaxkin.ik.analytic import KUKA_KR6_R700_SIXX as P
+    from jaxkin.ik.closed_form import KUKA_KR6_R700_SIXX as P
 
     model = KinematicModel(
         a1=P.a1, a2=P.a2, b=P.b, c1=P.c1, c2=P.c2, c3=P.c3, c4=P.c4,
@@ -136,7 +136,7 @@ def run(quick: bool = False, batches=None, dtype: str = "float32") -> list[dict]
     from _harness import timeit
 
     import jaxkin
-    from jaxkin.ik import analytic as A
+    from jaxkin.ik import closed_form as A
 
     if dtype == "float64":
         jax.config.update("jax_enable_x64", True)
@@ -186,7 +186,7 @@ def main() -> None:
     from _harness import print_header, print_table
 
     print_header(
-        "Closed-form IK, all solutions per target (jaxkin.ik.analytic)",
+        "Closed-form IK, all solutions per target (jaxkin.ik.closed_form)",
         {"loadavg": " ".join(f"{x:.2f}" for x in os.getloadavg())},
     )
     rows = run(args.quick, batches, args.dtype)

@@ -6,7 +6,7 @@ and with which joint values? The grasps here are a grid over a table in front of
 yaw angles about the vertical. The whole grid goes through two solvers in one batched call
 each:
 
-* `jaxkin.ik.analytic.analytic_ik`: all 8 closed-form branches of the UR family (shoulder
+* `jaxkin.ik.closed_form.analytic_ik`: all 8 closed-form branches of the UR family (shoulder
   left/right x wrist up/down x elbow up/down; Hawkins 2013) and a validity mask;
 * `jaxkin.solve_ik`: batched Levenberg-Marquardt from a few seeds per target, which returns
   one solution (whichever branch its seed led to).
@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxkin
-from jaxkin.ik.analytic import UR_BRANCHES, analytic_ik
+from jaxkin.ik.closed_form import UR_BRANCHES, analytic_ik
 
 
 def grasp_grid(nx, ny, nyaw, *, x=(0.25, 0.65), y=(-0.35, 0.35), z=0.05, dtype=np.float64):

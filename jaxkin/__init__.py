@@ -18,8 +18,8 @@ from jaxkin import robots as robots
 from jaxkin import workspace as workspace
 from jaxkin.distributed import batch_mesh as batch_mesh
 from jaxkin.distributed import shard_batch as shard_batch
-from jaxkin.ik import analytic as analytic
-from jaxkin.ik.analytic import analytic_ik as analytic_ik
+from jaxkin.ik import closed_form as analytic  # noqa: F401 (re-export as jaxkin.analytic)
+from jaxkin.ik.closed_form import analytic_ik as analytic_ik
 from jaxkin.ik.solve import IKResult as IKResult
 from jaxkin.ik.solve import solve_ik as solve_ik
 from jaxkin.kinematics import constraints as constraints

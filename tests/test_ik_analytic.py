@@ -1,4 +1,5 @@
-"""Closed-form IK (`jaxkin.ik.analytic`): every valid solution must reproduce its target.
+"""Closed-form IK (`jaxkin.ik.closed_form` = `jaxkin.analytic`): every valid solution must
+reproduce its target.
 
 Oracles: jaxkin FK of the bundled robots (built from DH / PoE tables, independent of the
 solvers' geometry), an OPW robot built with `RobotBuilder` straight from the paper's zero-pose
@@ -19,7 +20,7 @@ import numpy as np
 import pytest
 
 import jaxkin
-from jaxkin.ik import analytic as A
+from jaxkin.ik import closed_form as A
 
 N = 24  # random targets per robot
 B = N + 2  # every batch is padded to this size
@@ -385,3 +386,12 @@ def test_puma560_against_pinocchio():
         for qs in np.asarray(sol.q)[b][np.asarray(sol.valid)[b]]:
             pin.framesForwardKinematics(model, data, qs)
             np.testing.assert_allclose(data.oMf[fid].homogeneous, T[b], atol=1e-9)
+
+
+def test_deprecated_module_path_reexports_the_same_objects():
+    """`jaxkin.ik.analytic` (the old path, kept for one release) is a plain re-export."""
+    import jaxkin.ik.analytic as old
+
+    assert sorted(old.__all__) == sorted(A.__all__)
+    assert all(getattr(old, name) is getattr(A, name) for name in A.__all__)
+    assert jaxkin.analytic is A and jaxkin.analytic_ik is A.analytic_ik

@@ -1,5 +1,5 @@
 """Inverse kinematics: batched numerical solvers, closed-form solvers and implicit gradients."""
 
-from jaxkin.ik.analytic import analytic_ik as analytic_ik
+from jaxkin.ik.closed_form import analytic_ik as analytic_ik
 from jaxkin.ik.solve import IKResult as IKResult
 from jaxkin.ik.solve import solve_ik as solve_ik
