@@ -57,14 +57,14 @@ def _as_full(W):
     ids=["shared-diag", "shared-full", "each-diag", "each-full", "diag-kw", "full-kw"],
 )
 def test_weighted_batched_matches_closed_form(W, diagonal):
-    qd = vel.weighted(jnp.asarray(J_BATCH), jnp.asarray(V_BATCH), jnp.asarray(W),
-                      diagonal=diagonal)
+    qd = vel.weighted(jnp.asarray(J_BATCH), jnp.asarray(V_BATCH), jnp.asarray(W), diagonal=diagonal)
     ref = _oracle(J_BATCH, V_BATCH, _as_full(W))
     assert qd.shape == (B, N)
     np.testing.assert_allclose(np.asarray(qd), ref, rtol=1e-10, atol=1e-12)
     # The defining properties: the task is met, and the weighted-norm minimiser is W^-1 J^T y.
-    np.testing.assert_allclose(np.einsum("bij,bj->bi", J_BATCH, np.asarray(qd)), V_BATCH,
-                               atol=1e-10)
+    np.testing.assert_allclose(
+        np.einsum("bij,bj->bi", J_BATCH, np.asarray(qd)), V_BATCH, atol=1e-10
+    )
 
 
 def test_weighted_shared_jacobian_batched_weights_and_twists():
@@ -82,17 +82,23 @@ def test_weighted_ambiguous_shape_follows_keyword():
     W = rng.uniform(0.5, 2.0, size=(N, N))
     W_spd = W @ W.T + N * np.eye(N)
     rows = vel.weighted(jnp.asarray(J), jnp.asarray(V), jnp.asarray(W))
-    np.testing.assert_allclose(np.asarray(rows), _oracle(J, V, W[:, None, :] * np.eye(N)),
-                               rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(rows), _oracle(J, V, W[:, None, :] * np.eye(N)), rtol=1e-10, atol=1e-12
+    )
     full = vel.weighted(jnp.asarray(J), jnp.asarray(V), jnp.asarray(W_spd), diagonal=False)
-    np.testing.assert_allclose(np.asarray(full), _oracle(J, V, np.broadcast_to(W_spd, (N, N, N))),
-                               rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(full), _oracle(J, V, np.broadcast_to(W_spd, (N, N, N))), rtol=1e-10, atol=1e-12
+    )
 
 
 @pytest.mark.parametrize(
     "shape, diagonal, match",
-    [((6,), None, r"\(\.\.\., 7\) or \(\.\.\., 7, 7\)"), ((4, 7), None, "broadcast"),
-     ((7,), False, r"\(\.\.\., 7, 7\)"), ((2, 7, 7), None, "got \\(2, 7, 7\\)")],
+    [
+        ((6,), None, r"\(\.\.\., 7\) or \(\.\.\., 7, 7\)"),
+        ((4, 7), None, "broadcast"),
+        ((7,), False, r"\(\.\.\., 7, 7\)"),
+        ((2, 7, 7), None, "got \\(2, 7, 7\\)"),
+    ],
 )
 def test_weighted_bad_weight_shape(shape, diagonal, match):
     with pytest.raises(ValueError, match=match):

@@ -218,7 +218,6 @@ def atan2(y, x):
     return jnp.where(y < 0, -r, r).astype(dtype)
 
 
-
 @atan2.defjvp
 def _atan2_jvp(primals, tangents):
     y, x = primals
@@ -232,7 +231,6 @@ def _atan2_jvp(primals, tangents):
 def stack_mat(rows) -> jax.Array:
     """Stack a 3x3 nested list of (...) arrays into (..., 3, 3)."""
     return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
-
 
 
 def entries(M):
