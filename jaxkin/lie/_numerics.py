@@ -169,6 +169,7 @@ def sincos(x):
     the polynomials, cos and -sin to within a few ulps. For any finite x, however large,
     sin^2 + cos^2 = 1 to within 1e-15 (float64) or 5e-6 (float32); inf and nan give nan.
     """
+    x = jnp.asarray(x)
     dtype = x.dtype
     i, x = _wide(x)
     p1, p2, p3 = _HALF_PI_PARTS[i]
@@ -200,6 +201,7 @@ def atan2(y, x):
     exact one, (x dy - y dx) / (x^2 + y^2), and 0 at the origin (a custom JVP: finite where
     both arguments vanish, and cheaper to compile than the polynomial's derivative).
     """
+    y, x = jnp.asarray(y), jnp.asarray(x)
     dtype = y.dtype
     i, y = _wide(y)
     x = x.astype(y.dtype)
