@@ -9,6 +9,9 @@ with no moving joints), and the structure tool in shared/tools.
 from __future__ import annotations
 
 import logging
+import subprocess
+import sys
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +21,8 @@ import pytest
 import jaxkin
 from jaxkin.kinematics import tree
 from jaxkin.model import joints
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # One single-joint robot per moving kind, with a non-trivial placement and axis.
 AXIS = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
@@ -156,3 +161,10 @@ def test_mr_fkin_runs_through_the_kernel_and_matches_the_product():
     # Traced screws (a gradient with respect to the screw list) take the explicit product.
     g = jax.grad(lambda Sl: mr.FKinSpace(M, Sl, q[0])[0, 3])(S.T)
     assert g.shape == (6, 6) and bool(jnp.all(jnp.isfinite(g)))
+def test_no_private_name_crosses_a_module():
+    tool = ROOT.parent / "shared" / "tools" / "private_imports.py"
+    if not tool.exists():
+        pytest.skip(f"structure tool not found at {tool}")
+    out = subprocess.run([sys.executable, str(tool), str(ROOT), "--verbose"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr

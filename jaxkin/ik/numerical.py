@@ -29,10 +29,11 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxkin.ik import _linalg
-from jaxkin.ik import _problem as P
+from jaxkin.ik import linalg
+from jaxkin.ik import problem as P
 from jaxkin.kinematics import tree
 from jaxkin.lie import se3
+from jaxkin.lie._numerics import is_float64
 from jaxkin.model.robot import Robot
 
 # Damping schedule of Levenberg-Marquardt: initial value, factor on success / on failure.
@@ -114,9 +115,9 @@ def newton_loop(
     lo, hi, wrap = P.limits(robot)
     w = weights[None]  # (1, L, 6)
     m = 6 * L
-    eps = jnp.finfo(dtype).eps
-    lam_min, lam_max = jnp.asarray(1e-9 if eps < 1e-10 else 1e-6, dtype), jnp.asarray(1e4, dtype)
-    pinv_eps = jnp.asarray(1e-12 if eps < 1e-10 else 1e-7, dtype)
+    f64 = is_float64(dtype)
+    lam_min, lam_max = jnp.asarray(1e-9 if f64 else 1e-6, dtype), jnp.asarray(1e4, dtype)
+    pinv_eps = jnp.asarray(1e-12 if f64 else 1e-7, dtype)
 
     def evaluate(q):
         return _evaluate(robot, q, target, links, method)
@@ -127,19 +128,19 @@ def newton_loop(
         rw = (ev.step_r * w).reshape(N, m)
         # Active set of the bounds: a coordinate on a limit whose descent direction points out
         # of the box leaves the step, so the others compensate instead of stalling the clip.
-        g = _linalg.rmatvec(Jw, rw)  # gradient of the cost
+        g = linalg.rmatvec(Jw, rw)  # gradient of the cost
         active = ~wrap & (((state.q <= lo) & (g > 0)) | ((state.q >= hi) & (g < 0)))
         Jw = Jw * (~active)[:, None, :].astype(dtype)
         if method == "lm":
             lam = state.lam * (1.0 + LAM_COST * state.cost)  # scale-aware: larger far from target
-            dq = _linalg.damped_step(Jw, rw, lam)
+            dq = linalg.damped_step(Jw, rw, lam)
         else:
-            dq = _linalg.damped_step(Jw, rw, jnp.full((N,), pinv_eps, dtype))
+            dq = linalg.damped_step(Jw, rw, jnp.full((N,), pinv_eps, dtype))
         if nullspace is not None and m < n:
             # Null-space steps only from configurations that meet the task; the next step is
             # then a plain one that removes their second-order drift from the task.
             grad_h = nullspace[1](state.q)
-            dq_ns = -nullspace_gain * _linalg.nullspace_apply(Jw, grad_h, pinv_eps)
+            dq_ns = -nullspace_gain * linalg.nullspace_apply(Jw, grad_h, pinv_eps)
             big = jnp.max(jnp.abs(dq_ns), axis=-1, keepdims=True)
             dq_ns = dq_ns * jnp.minimum(1.0, NULLSPACE_MAX_STEP / jnp.maximum(big, 1e-30))
             dq = dq + jnp.where(state.conv[:, None], dq_ns, 0.0)

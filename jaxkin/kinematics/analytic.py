@@ -68,7 +68,8 @@ from jaxkin.kinematics import tree
 from jaxkin.kinematics.fk import link_pose
 from jaxkin.lie import rotations, so3
 from jaxkin.lie._numerics import as_float, check_trailing
-from jaxkin.lie.rotations import _axis_matrix, _parse_seq
+from jaxkin.lie.rotations import axis_matrix as _axis_matrix
+from jaxkin.lie.rotations import parse_sequence as _parse_seq
 from jaxkin.model.robot import Robot
 
 __all__ = [

@@ -65,18 +65,20 @@ References:
 
 from __future__ import annotations
 
-import math
-
 import jax
 import jax.numpy as jnp
 
 from jaxkin.lie import so3
 from jaxkin.lie._numerics import (
+    PI,
     as_float,
     check_trailing,
     normalize,
     safe_norm,
+    safe_sqrt,
     small_angle_threshold,
+    stack_mat,
+    wrap_angle,
 )
 
 __all__ = [
@@ -107,9 +109,9 @@ __all__ = [
     "euler_to_quat",
     "quat_to_euler",
     "EULER_SEQUENCES",
+    "parse_sequence",
+    "axis_matrix",
 ]
-
-_PI = math.pi
 
 #: The 12 axis sequences accepted by the Euler functions (either case, see module docstring).
 EULER_SEQUENCES: tuple[str, ...] = (
@@ -139,10 +141,6 @@ def _mat(R, name: str = "R") -> jax.Array:
 
 def _vec(v, name: str) -> jax.Array:
     return _arg(v, (3,), name, "3-vector")
-
-
-def _stack_mat(rows) -> jax.Array:
-    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def _scalar_like(x, ref: jax.Array) -> jax.Array:
@@ -279,7 +277,7 @@ def quat_to_matrix(q: jax.Array) -> jax.Array:
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
-    return _stack_mat(
+    return stack_mat(
         [
             [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)],
             [2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)],
@@ -316,7 +314,7 @@ def matrix_to_quat(R: jax.Array) -> jax.Array:
         axis=-1,
     )
     # Row k is 4 q_k q (in wxyz order); dividing by 2 sqrt(4 q_k²) gives ±q.
-    cand = _stack_mat(
+    cand = stack_mat(
         [
             [d[..., 0], r21 - r12, r02 - r20, r10 - r01],
             [r21 - r12, d[..., 1], r01 + r10, r02 + r20],
@@ -400,7 +398,7 @@ def quat_log(q: jax.Array) -> jax.Array:
     f = jnp.where(small, (1 - x2 / 3 + x2 * x2 / 5) / w_s, jnp.arctan2(n, w) / n)
     vec = f[..., None] * v
     zeros = jnp.zeros_like(w)
-    vec = jnp.where(undefined[..., None], jnp.stack([zeros, zeros, zeros + _PI], -1), vec)
+    vec = jnp.where(undefined[..., None], jnp.stack([zeros, zeros, zeros + PI], -1), vec)
     qn2 = n2 + w * w
     return jnp.concatenate([(0.5 * jnp.log(qn2))[..., None], vec], axis=-1)
 
@@ -625,8 +623,17 @@ def quat_to_rotvec(q: jax.Array) -> jax.Array:
 # --------------------------------------------------------------------------------------------
 
 
-def _parse_seq(seq, extrinsic: bool | None) -> tuple[tuple[int, int, int], bool]:
-    """Validate `seq`; return its axis indices (as written) and whether it is extrinsic."""
+def parse_sequence(seq, extrinsic: bool | None) -> tuple[tuple[int, int, int], bool]:
+    """Validate an Euler axis sequence; return its axis indices and whether it is extrinsic.
+
+    Args:
+        seq: one of `EULER_SEQUENCES`; upper case intrinsic, lower case extrinsic (scipy).
+        extrinsic: if not None, overrides the case of `seq`.
+    Returns:
+        ((i, j, k), extrinsic): axis indices 0 = x, 1 = y, 2 = z in the order written.
+    Raises:
+        ValueError: for anything that is not one of the 12 sequences in one case.
+    """
     ok = isinstance(seq, str) and len(seq) == 3 and (seq.isupper() or seq.islower())
     if ok and seq.upper() in EULER_SEQUENCES:
         ext = seq.islower() if extrinsic is None else bool(extrinsic)
@@ -637,7 +644,15 @@ def _parse_seq(seq, extrinsic: bool | None) -> tuple[tuple[int, int, int], bool]
     )
 
 
-def _axis_matrix(axis: int, theta: jax.Array) -> jax.Array:
+def axis_matrix(axis: int, theta: jax.Array) -> jax.Array:
+    """Rotation about coordinate axis `axis` (0 = x, 1 = y, 2 = z) by theta (radians).
+
+    Args:
+        axis: 0, 1 or 2 (a Python int).
+        theta: (...) angles.
+    Returns:
+        (..., 3, 3) rotation matrices in the dtype of `theta`.
+    """
     c, s = jnp.cos(theta), jnp.sin(theta)
     o, z = jnp.ones_like(theta), jnp.zeros_like(theta)
     if axis == 0:
@@ -646,7 +661,7 @@ def _axis_matrix(axis: int, theta: jax.Array) -> jax.Array:
         rows = [[c, z, s], [z, o, z], [-s, z, c]]
     else:
         rows = [[c, -s, z], [s, c, z], [z, z, o]]
-    return _stack_mat(rows)
+    return stack_mat(rows)
 
 
 def _axis_quat(axis: int, theta: jax.Array) -> jax.Array:
@@ -677,9 +692,9 @@ def euler_to_matrix(angles: jax.Array, seq: str, *, extrinsic: bool | None = Non
         Handbook of Robotics §1.2.2, Table 1.1 (Z-Y-X Euler and X-Y-Z fixed angles);
         Modern Robotics Appendix B.1-B.2.
     """
-    axes, ext = _parse_seq(seq, extrinsic)
+    axes, ext = parse_sequence(seq, extrinsic)
     angles = _arg(angles, (3,), "angles", "three Euler angles in the order of seq")
-    m = [_axis_matrix(axes[n], angles[..., n]) for n in range(3)]
+    m = [axis_matrix(axes[n], angles[..., n]) for n in range(3)]
     return m[2] @ m[1] @ m[0] if ext else m[0] @ m[1] @ m[2]
 
 
@@ -697,23 +712,12 @@ def euler_to_quat(angles: jax.Array, seq: str, *, extrinsic: bool | None = None)
     Raises:
         ValueError: for an invalid `seq` or a wrong trailing shape of `angles`.
     """
-    axes, ext = _parse_seq(seq, extrinsic)
+    axes, ext = parse_sequence(seq, extrinsic)
     angles = _arg(angles, (3,), "angles", "three Euler angles in the order of seq")
     q = [_axis_quat(axes[n], angles[..., n]) for n in range(3)]
     if ext:
         return quat_multiply(q[2], quat_multiply(q[1], q[0]))
     return quat_multiply(quat_multiply(q[0], q[1]), q[2])
-
-
-def _wrap(x: jax.Array) -> jax.Array:
-    """Wrap angles in (-3π, 3π] to (-π, π]."""
-    x = jnp.where(x > _PI, x - 2 * _PI, x)
-    return jnp.where(x <= -_PI, x + 2 * _PI, x)
-
-
-def _safe_sqrt(x: jax.Array) -> jax.Array:
-    zero = x == 0
-    return jnp.where(zero, jnp.zeros_like(x), jnp.sqrt(jnp.where(zero, jnp.ones_like(x), x)))
 
 
 def quat_to_euler(q: jax.Array, seq: str, *, extrinsic: bool | None = None) -> jax.Array:
@@ -745,7 +749,7 @@ def quat_to_euler(q: jax.Array, seq: str, *, extrinsic: bool | None = None) -> j
         Bernardes & Viollet, PLoS ONE 17(11) e0276302 (2022); Handbook of Robotics §1.2.2,
         Table 1.2 (rotation matrix -> Z-Y-X Euler / X-Y-Z fixed angles).
     """
-    axes, ext = _parse_seq(seq, extrinsic)
+    axes, ext = parse_sequence(seq, extrinsic)
     q = _quat(q)
     i, j, k = axes if ext else axes[::-1]
     proper = i == k
@@ -762,7 +766,7 @@ def quat_to_euler(q: jax.Array, seq: str, *, extrinsic: bool | None = None) -> j
     lock_thr = (4 * float(jnp.finfo(q.dtype).eps)) ** 2
     lock0 = s2 <= lock_thr * r2  # β ≈ 0: only Σ is defined
     lock_pi = (r2 <= lock_thr * s2) & ~lock0  # β ≈ π/2: only Δ is defined
-    theta2 = 2 * jnp.arctan2(_safe_sqrt(s2), _safe_sqrt(r2))
+    theta2 = 2 * jnp.arctan2(safe_sqrt(s2), safe_sqrt(r2))
     one, zero = jnp.ones_like(a), jnp.zeros_like(a)
     half_sum = jnp.arctan2(jnp.where(lock_pi, zero, b), jnp.where(lock_pi, one, a))
     half_diff = jnp.arctan2(jnp.where(lock0, zero, -d), jnp.where(lock0, one, c))
@@ -775,9 +779,9 @@ def quat_to_euler(q: jax.Array, seq: str, *, extrinsic: bool | None = None) -> j
         theta3 = jnp.where(lock0, 2 * half_sum, jnp.where(lock_pi, -2 * half_diff, theta3))
         theta1 = jnp.where(lock0 | lock_pi, zero, theta1)
     if not proper:
-        theta2 = theta2 - _PI / 2
+        theta2 = theta2 - PI / 2
         theta3 = eps * theta3
-    theta1, theta3 = _wrap(theta1), _wrap(theta3)
+    theta1, theta3 = wrap_angle(theta1), wrap_angle(theta3)
     out = (theta1, theta2, theta3) if ext else (theta3, theta2, theta1)
     return jnp.stack(out, axis=-1)
 
@@ -799,5 +803,5 @@ def matrix_to_euler(R: jax.Array, seq: str, *, extrinsic: bool | None = None) ->
     References:
         Handbook of Robotics §1.2.2, Table 1.2.
     """
-    _parse_seq(seq, extrinsic)
+    parse_sequence(seq, extrinsic)
     return quat_to_euler(matrix_to_quat(_mat(R)), seq, extrinsic=extrinsic)

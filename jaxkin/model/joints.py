@@ -56,8 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin.lie import components as C
-from jaxkin.lie import so3
-from jaxkin.lie._numerics import small_angle_threshold
+from jaxkin.lie._numerics import sincos, small_angle_threshold
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,7 +137,7 @@ HOST = SimpleNamespace(xp=np, small=_host_small, sincos=lambda x: (np.sin(x), np
 
 
 TRACED = SimpleNamespace(xp=jnp, small=lambda x: small_angle_threshold(x.dtype),
-                         sincos=so3._sincos)
+                         sincos=sincos)
 """jax ops for the traced kernels (the caller's dtype)."""
 
 

@@ -22,9 +22,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.lie import se3
+from jaxkin.lie import host, se3
 from jaxkin.model import joints as joint_table
-from jaxkin.model.dh import _parse_joint_types
+from jaxkin.model.dh import parse_joint_types
 from jaxkin.model.robot import Robot, RobotBuilder
 
 __all__ = ["from_poe", "to_poe", "poe_coordinates"]
@@ -35,22 +35,6 @@ _PITCH_TOL = 1e-9
 
 # 1-DOF screw joints (the joint table's kinds with a `screw`, fixed excepted).
 _SCREW_KINDS = tuple(k for k in joint_table.KINDS if k in joint_table.LEVEL_KINDS and k != "fixed")
-
-
-def _adjoint_np(T: np.ndarray) -> np.ndarray:
-    R, p = T[:3, :3], T[:3, 3]
-    p_hat = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
-    Ad = np.zeros((6, 6))
-    Ad[:3, :3] = R
-    Ad[3:, 3:] = R
-    Ad[3:, :3] = p_hat @ R
-    return Ad
-
-
-def _translation(p) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = p
-    return T
 
 
 def _infer_kind(w: np.ndarray, v: np.ndarray, i: int, where: str) -> str:
@@ -151,7 +135,7 @@ def from_poe(
     n = S.shape[0]
     where = "B" if body else "screws"
     if body:
-        S = S @ _adjoint_np(M).T
+        S = S @ host.adjoint(M).T
     links = (
         ["base", *(f"link{i + 1}" for i in range(n)), "ee"]
         if link_names is None
@@ -169,7 +153,7 @@ def from_poe(
     if joint_types is None:
         kinds = inferred
     else:
-        kinds = _parse_joint_types(joint_types, n, _SCREW_KINDS, "joint_types")
+        kinds = parse_joint_types(joint_types, n, _SCREW_KINDS, "joint_types")
         for i, (k, k0) in enumerate(zip(kinds, inferred, strict=True)):
             if (k == "continuous" and k0 == "revolute") or k == k0:
                 continue
@@ -208,7 +192,7 @@ def from_poe(
             kinds[i],
             links[i],
             links[i + 1],
-            origin=_translation(p - p_prev),
+            origin=host.trans(*(p - p_prev)),
             axis=axis,
             pitch=pitch,
             lower=lo[i],
@@ -218,7 +202,7 @@ def from_poe(
         )
         p_prev = p
     builder.add_joint(
-        f"{links[-1]}_joint", "fixed", links[n], links[n + 1], origin=_translation(-p_prev) @ M
+        f"{links[-1]}_joint", "fixed", links[n], links[n + 1], origin=host.trans(*(-p_prev)) @ M
     )
     return builder.build(dtype)
 

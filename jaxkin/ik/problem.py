@@ -1,5 +1,9 @@
 """The IK problem shared by every numerical method: residual, its Jacobian, limits and seeds.
 
+Internal module shared by the IK solvers (`jaxkin.ik.solve`, `numerical`, `gradient`,
+`implicit`): its names are public so that the solvers can import them, but it is not part of
+jaxkin's API.
+
 For each target link l with target pose T_d = (R_d, p_d) and current pose (R, p), the residual
 is expressed in the target frame (so per-axis weights mean "about/along the target's axes"):
 
@@ -26,6 +30,7 @@ import numpy as np
 
 from jaxkin.kinematics import tree
 from jaxkin.lie import so3
+from jaxkin.lie._numerics import PI, wrap_angle
 from jaxkin.model.robot import Robot
 
 
@@ -96,21 +101,20 @@ def check_weights(weights, num_links: int, dtype) -> jax.Array:
 def limits(robot: Robot) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(lower, upper, wrap) with wrap True for continuous coordinates (kept in (-pi, pi])."""
     wrap = jnp.asarray(robot.continuous)
-    lo = jnp.where(wrap, -jnp.pi, robot.lower)
-    hi = jnp.where(wrap, jnp.pi, robot.upper)
+    lo = jnp.where(wrap, -PI, robot.lower)
+    hi = jnp.where(wrap, PI, robot.upper)
     return lo, hi, wrap
 
 
 def project(q: jax.Array, lo, hi, wrap) -> jax.Array:
     """Clip bounded coordinates to their limits; wrap continuous ones to (-pi, pi]."""
-    wrapped = jnp.pi - jnp.mod(jnp.pi - q, 2 * jnp.pi)
-    return jnp.where(wrap, wrapped, jnp.clip(q, lo, hi))
+    return jnp.where(wrap, wrap_angle(q), jnp.clip(q, lo, hi))
 
 
 def sample(key, shape, lo, hi, dtype) -> jax.Array:
     """Uniform configurations within limits; unbounded coordinates in [-pi, pi]."""
-    lo_s = jnp.where(jnp.isfinite(lo), lo, -jnp.pi).astype(dtype)
-    hi_s = jnp.where(jnp.isfinite(hi), hi, jnp.pi).astype(dtype)
+    lo_s = jnp.where(jnp.isfinite(lo), lo, -PI).astype(dtype)
+    hi_s = jnp.where(jnp.isfinite(hi), hi, PI).astype(dtype)
     return jax.random.uniform(key, (*shape, lo.shape[-1]), dtype, lo_s, hi_s)
 
 
@@ -131,11 +135,6 @@ def residual(T: jax.Array, target: jax.Array) -> jax.Array:
     dp = (T[..., :3, 3] - p_d)[..., None]
     r_pos = _rt_mul(R_d, dp)[..., 0]
     return jnp.concatenate([so3.log(E), r_pos], axis=-1)
-
-
-def poses_and_space_jacobians(robot: Robot, q: jax.Array, links):
-    """From one FK pass: poses (N, L, 3, 4) and space Jacobians (N, L, 6, n) of `links`."""
-    return tree.transforms_and_jacobians(robot, q, links, "space")
 
 
 def residual_and_jacobian(robot: Robot, q: jax.Array, target: jax.Array, links):

@@ -1,5 +1,8 @@
 """Small batched linear algebra for the IK loops, written out component by component.
 
+Internal module shared by the IK solvers (`jaxkin.ik.numerical`, `jaxkin.ik.implicit`): its
+names are public so that the solvers can import them, but it is not part of jaxkin's API.
+
 XLA:CPU runs batched LAPACK calls on (N, 7, 7) systems one matrix at a time; for the small
 systems of IK (k <= 12) an unrolled Cholesky over (N,) component arrays vectorises instead and
 is several times faster. Larger systems use jnp.linalg.
@@ -16,8 +19,8 @@ _UNROLL_MAX = 12
 def gram(X: jax.Array, rows: bool) -> jax.Array:
     """X X^T (rows=True) or X^T X for X (N, m, n), as (N, k, k).
 
-    Written as a broadcast product reduced over the shared axis: on XLA:CPU this is about
-    twice as fast as component-wise sums and six times faster than a batched dot.
+    Written as a broadcast product reduced over the shared axis: on XLA:CPU this beats both
+    component-wise sums and a batched dot (benchmarks/bench_ik.py times the IK loop).
     """
     if rows:
         return jnp.sum(X[:, :, None, :] * X[:, None, :, :], axis=-1)
