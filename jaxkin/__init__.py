@@ -10,43 +10,57 @@ Conventions used everywhere:
 
 Import the Lie-group modules as namespaces (``from jaxkin import so3, se3``): their functions
 share names (``so3.exp``, ``se3.exp``).
+
+Compiled programs can persist between processes: `enable_compilation_cache()` turns on JAX's
+persistent compilation cache in a user cache directory (the ``jaxkin`` command does so by
+default).
+
+Names are imported on first use (PEP 562): `import jaxkin` costs milliseconds and imports no
+JAX until a name that needs it is touched. The public names are the import lines of
+``jaxkin/__init__.pyi``, which type checkers read as well.
 """
 
-from jaxkin import distributed as distributed
-from jaxkin import plot as plot
-from jaxkin import robots as robots
-from jaxkin import workspace as workspace
-from jaxkin.distributed import batch_mesh as batch_mesh
-from jaxkin.distributed import shard_batch as shard_batch
-from jaxkin.ik import analytic as analytic
-from jaxkin.ik.analytic import analytic_ik as analytic_ik
-from jaxkin.ik.solve import IKResult as IKResult
-from jaxkin.ik.solve import solve_ik as solve_ik
-from jaxkin.kinematics import constraints as constraints
-from jaxkin.kinematics import manipulability as manipulability
-from jaxkin.kinematics import velocity as velocity
-from jaxkin.kinematics.analytic import analytic_jacobian as analytic_jacobian
-from jaxkin.kinematics.fk import forward_kinematics as forward_kinematics
-from jaxkin.kinematics.fk import link_pose as link_pose
-from jaxkin.kinematics.fk import link_poses as link_poses
-from jaxkin.kinematics.jacobian import jacobian as jacobian
-from jaxkin.kinematics.jacobian import jacobian_autodiff as jacobian_autodiff
-from jaxkin.kinematics.jacobian import jacobian_dot as jacobian_dot
-from jaxkin.kinematics.jacobian import jacobians as jacobians
-from jaxkin.kinematics.jacobian import point_jacobian as point_jacobian
-from jaxkin.lie import rotations as rotations
-from jaxkin.lie import screws as screws
-from jaxkin.lie import se2 as se2
-from jaxkin.lie import se3 as se3
-from jaxkin.lie import so2 as so2
-from jaxkin.lie import so3 as so3
-from jaxkin.model.dh import from_dh as from_dh
-from jaxkin.model.mobility import grubler as grubler
-from jaxkin.model.poe import from_poe as from_poe
-from jaxkin.model.poe import to_poe as to_poe
-from jaxkin.model.robot import Robot as Robot
-from jaxkin.model.robot import RobotBuilder as RobotBuilder
-from jaxkin.model.urdf import load_urdf as load_urdf
-from jaxkin.model.urdf import to_urdf as to_urdf
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
+
+
+def _read_stub() -> dict[str, tuple[str, str]]:
+    """{public name: (module, attribute)} from the ``from M import A as A`` lines of the stub."""
+    import ast
+    import pathlib
+
+    tree = ast.parse(pathlib.Path(__file__).with_suffix(".pyi").read_text("utf-8"))
+    table = {}
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.module:
+            for alias in node.names:
+                table[alias.asname or alias.name] = (node.module, alias.name)
+    return table
+
+
+_EXPORTS = _read_stub()
+__all__ = sorted(_EXPORTS)
+_SUBPACKAGES = ("ik", "kinematics", "lie", "model")
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        module, attr = _EXPORTS[name]
+        parent = None if module == __name__ else importlib.import_module(module)
+        if parent is not None and hasattr(parent, attr):
+            value = getattr(parent, attr)
+        else:  # a submodule (of jaxkin, or one its package does not import itself)
+            value = importlib.import_module(f"{module}.{attr}")
+    elif name in _SUBPACKAGES:
+        value = importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS) | set(_SUBPACKAGES))

@@ -1,35 +1,83 @@
-"""The ``jaxkin`` command line: robot info, FK, IK, workspace maps, a demo and a benchmark.
+"""The jaxkin command line: robot info, FK, IK, workspace maps, a demo and a benchmark.
 
-    jaxkin info [ROBOT]                          tree, joints, limits, DOF (Grübler)
-    jaxkin fk [ROBOT] [--q Q ...] [--link L]     pose of a link
-    jaxkin ik [ROBOT] [--target x y z qw qx qy qz] [--link L]
-    jaxkin workspace [ROBOT] [--samples N] [--out map.npz] [--plot map.png]
-    jaxkin demo [ROBOT]                          batched FK, Jacobians, manipulability, IK
-    jaxkin bench                                 FK / Jacobian / IK throughput on the Panda
+  jaxkin info [ROBOT]                          tree, joints, limits, DOF (Grübler)
+  jaxkin fk [ROBOT] [--q Q ...] [--link L]     pose of a link
+  jaxkin ik [ROBOT] [--target X Y Z QW QX QY QZ] [--link L]
+  jaxkin workspace [ROBOT] [--samples N] [--out map.npz] [--plot map.png]
+  jaxkin demo [ROBOT]                          batched FK, Jacobians, manipulability, IK
+  jaxkin bench [ROBOT] [--batch N ...]         FK / Jacobian / IK throughput
 
-ROBOT is a bundled name (``panda`` by default) or a URDF path. Every command prints a
-human-readable summary, or JSON with ``--json``. Errors (unknown robot or link, bad file, wrong
-number of joint values, bad quaternion) print one line to stderr and exit with status 2; no
-traceback. ``jaxkin ik`` exits with 1 when the solver does not reach the tolerance.
+ROBOT is a bundled name (panda by default; see jaxkin info --list) or a URDF path. Every
+command prints a human-readable summary, or JSON with --json (errors too). Errors (unknown
+robot or link, bad file, wrong number of joint values, bad quaternion, unwritable output
+path) print one line and exit with status 2; jaxkin ik exits with 1 when the solver does not
+reach the tolerance.
+
+Compiled programs are kept in a per-user cache directory (jaxkin.enable_compilation_cache), so
+only the first run of a command on a machine compiles; --no-cache or JAXKIN_NO_CACHE=1 turn
+this off. Long steps show progress on stderr when it is a terminal (--quiet: never,
+--progress: always).
 """
 
+# Nothing heavy is imported at module level: parsing, --help and --version must not wait for
+# JAX. Each command imports what it needs.
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 import time
 
+from jaxkin import __version__
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error message (and exit status 2, as argparse does)."""
-
-    def error(self, message: str):  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message}\n")
+_PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".webp", ".tif", ".tiff", ".eps")
 
 
 class _CommandError(Exception):
     """A user error found by the command line itself (printed as one line, exit 2)."""
+
+
+def _one_line(message) -> str:
+    return " ".join(str(message).split())
+
+
+def _report_error(command: str | None, message, as_json: bool) -> None:
+    """One line on stderr, or a JSON object on stdout with ``--json``."""
+    prog = "jaxkin" if command is None else f"jaxkin {command}"
+    message = _one_line(message)
+    if as_json:
+        print(json.dumps({"error": message, "command": command, "exit_status": 2}))
+    else:
+        print(f"{prog}: error: {message}", file=sys.stderr)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error message (JSON with --json) and exit status 2."""
+
+    json_errors = False  # set by main() from argv before parsing
+
+    def error(self, message: str):  # type: ignore[override]
+        command = self.prog.split(" ", 1)[1] if " " in self.prog else None
+        _report_error(command, message, _Parser.json_errors)
+        self.exit(2)
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the description's layout and appends each option's default to its help."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if "default" in text or default is None or default is False or default == argparse.SUPPRESS:
+            return text
+        if isinstance(default, list | tuple):
+            default = " ".join(str(v) for v in default)
+        return f"{text} (default: {default})"
+
+
+# ---- shared helpers -----------------------------------------------------------------------
 
 
 def _load_robot(spec: str):
@@ -51,30 +99,79 @@ def _link(robot, link: str | None) -> str:
     return robot.link_names[robot.link_index(link)]
 
 
-def _solve_ik():
-    import jaxkin
+def _num(x, dtype=None):
+    """Numbers for JSON at the resolution of the dtype they were computed in.
 
-    solve = getattr(jaxkin, "solve_ik", None)
-    if solve is None:
-        try:
-            from jaxkin.ik import solve_ik as solve
-        except ImportError:
-            return None
-    return solve
+    A float32 0.99 is 0.9899999499320984 as a Python float; the shortest decimal that reads
+    back as the same float32 is 0.99. Arrays become nested lists; non-finite values None.
+    """
+    import numpy as np
+
+    a = np.asarray(x) if dtype is None else np.asarray(x, dtype)
+    if a.dtype.kind == "f":
+        flat = [float(str(v)) if np.isfinite(v) else None for v in a.ravel()]
+        if a.ndim == 0:
+            return flat[0]
+        return np.array(flat, dtype=object).reshape(a.shape).tolist()
+    return a.tolist()
+
+
+def _sec(t: float) -> float:
+    """Seconds to 3 significant digits: timings vary more than that between runs."""
+    return float(f"{t:.3g}")
+
+
+def _check_output(path: str | None, option: str, suffixes: tuple[str, ...]) -> None:
+    """Fail before computing if an output file cannot be written where asked."""
+    if path is None:
+        return
+    from pathlib import Path
+
+    p = Path(path).expanduser()
+    if p.suffix.lower() not in suffixes:
+        raise _CommandError(f"{option} {path}: expected a file name ending in "
+                            f"{' or '.join(suffixes)}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise _CommandError(f"{option} {path}: is a directory")
+    if not parent.is_dir():
+        raise _CommandError(f"{option} {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise _CommandError(f"{option} {path}: directory {parent} is not writable")
+
+
+def _wrap_continuous(robot, q):
+    """Continuous-joint angles wrapped to (-pi, pi]; other coordinates unchanged."""
+    import numpy as np
+
+    q = np.asarray(q).copy()
+    mask = np.asarray(robot.continuous, bool)
+    if mask.any():
+        two_pi = 2 * np.pi
+        q[mask] = q[mask] - two_pi * np.ceil((q[mask] - np.pi) / two_pi)
+    return q
 
 
 def _timed(fn, *args, repeats: int = 5):
+    """Run a jitted function ahead of time: (output, {trace_s, compile_s}, best call seconds).
+
+    trace_s is tracing plus lowering to StableHLO (paid in every process); compile_s is XLA's
+    compilation, or the load from the persistent cache when the program is in it.
+    """
     import jax
 
     t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - t0
+    lowered = fn.lower(*args)
+    t1 = time.perf_counter()
+    compiled = lowered.compile()
+    t2 = time.perf_counter()
+    out = jax.block_until_ready(compiled(*args))
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t0)
-    return out, first - best, best
+        t3 = time.perf_counter()
+        out = jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - t3)
+    return out, {"trace_s": _sec(t1 - t0), "compile_s": _sec(t2 - t1)}, best
 
 
 def _peak_rss_mb() -> float:
@@ -105,16 +202,39 @@ def _ik_target(robot):
     return np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.3)
 
 
-def _pose_dict(T) -> dict:
-    import jax
+def _quat_wxyz(R):
+    """Unit quaternion [w, x, y, z] (w >= 0) of a rotation matrix, on the host (no compile).
+
+    Shepperd's method: take the largest of 1 + trace and 1 + 2 R_ii - trace under the root,
+    so that the division is by at least 1/2.
+    """
     import numpy as np
 
-    from jaxkin.lie import rotations
+    R = np.asarray(R, np.float64)
+    t = np.trace(R)
+    k = int(np.argmax([t, R[0, 0], R[1, 1], R[2, 2]]))
+    if k == 0:
+        s = 2 * math.sqrt(1 + t)
+        q = [s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    else:
+        i, j, m = k - 1, k % 3, (k + 1) % 3
+        s = 2 * math.sqrt(max(1 + R[i, i] - R[j, j] - R[m, m], 0.0))
+        v = [0.0, 0.0, 0.0]
+        v[i] = s / 4
+        v[j] = (R[j, i] + R[i, j]) / s
+        v[m] = (R[m, i] + R[i, m]) / s
+        q = [(R[m, j] - R[j, m]) / s, *v]
+    q = np.asarray(q) / np.linalg.norm(q)
+    return -q if q[0] < 0 else q
 
-    quat = np.asarray(jax.jit(rotations.matrix_to_quat)(T[:3, :3]), np.float64)
-    T = np.asarray(T, np.float64)
-    return {"position": T[:3, 3].tolist(), "quaternion_wxyz": quat.tolist(),
-            "matrix": T.tolist()}
+
+def _pose_dict(T, dtype) -> dict:
+    import numpy as np
+
+    T = np.asarray(T)
+    return {"position": _num(T[:3, 3], dtype),
+            "quaternion_wxyz": _num(_quat_wxyz(T[:3, :3]), dtype),
+            "matrix": _num(T, dtype)}
 
 
 def _link_pose(robot, q, link):
@@ -122,10 +242,32 @@ def _link_pose(robot, q, link):
     import jax
     import jax.numpy as jnp
 
-    import jaxkin
+    from jaxkin import link_pose
 
-    fn = jax.jit(jaxkin.link_pose, static_argnames="link")
+    fn = jax.jit(link_pose, static_argnames="link")
     return fn(robot, jnp.asarray(q, robot.dtype), link=link)
+
+
+class _Steps:
+    """A progress bar over the named steps of a command (silent unless args.progress)."""
+
+    def __init__(self, args, names: list[str]):
+        from jaxkin.progress import progress_bar
+
+        self.bar = progress_bar(len(names), f"jaxkin {args.command}", unit="steps",
+                                enabled=args.show_progress)
+        self.prefix, self.started = f"jaxkin {args.command}", False
+
+    def step(self, name: str) -> None:
+        if self.started:
+            self.bar.update(1)
+        self.started = True
+        self.bar.set_description(f"{self.prefix}: {name}")
+
+    def close(self) -> None:
+        if self.started:
+            self.bar.update(1)
+        self.bar.close()
 
 
 # ---- info ----------------------------------------------------------------------------------
@@ -138,17 +280,20 @@ def info(args) -> dict:
     from jaxkin.model.joints import JOINT_DOF
     from jaxkin.model.mobility import grubler
 
+    if args.list:
+        return {"robots": list(robots.list_robots())}
     robot = _load_robot(args.robot)
     try:
         ee = robots.end_effector(robot)
     except KeyError:
         ee = None
     lo, hi = np.asarray(robot.lower, np.float64), np.asarray(robot.upper, np.float64)
+    dtype = robot.dtype
     joints = []
     for j in robot.joints:
         coords = [{"name": robot.joint_names[k],
-                   "lower": float(lo[k]) if np.isfinite(lo[k]) else None,
-                   "upper": float(hi[k]) if np.isfinite(hi[k]) else None}
+                   "lower": _num(lo[k], dtype) if np.isfinite(lo[k]) else None,
+                   "upper": _num(hi[k], dtype) if np.isfinite(hi[k]) else None}
                   for k in j.q_index]
         joints.append({
             "name": j.name, "kind": j.kind, "parent": robot.link_names[j.parent],
@@ -161,8 +306,9 @@ def info(args) -> dict:
     return {
         "robot": robot.name,
         "num_links": robot.num_links,
-        "num_joints": len(robot.joints),
-        "num_coordinates": robot.num_joints,
+        "num_joints": robot.num_joints,
+        "joint_names": list(robot.joint_names),
+        "num_tree_joints": len(robot.joints),
         "root": robot.root_link,
         "end_effector": ee,
         "links": list(robot.link_names),
@@ -174,9 +320,14 @@ def info(args) -> dict:
 
 
 def _print_info(r: dict) -> None:
+    if "robots" in r:
+        print("bundled robots: " + ", ".join(r["robots"]))
+        return
     g = r["grubler"]
-    print(f"{r['robot']}: {r['num_links']} links, {r['num_joints']} joints, "
-          f"{r['num_coordinates']} coordinates; root {r['root']}, "
+    fixed = r["num_tree_joints"] - r["num_joints"]
+    print(f"{r['robot']}: {r['num_links']} links, {r['num_joints']} joint coordinates "
+          f"(q has {r['num_joints']} values; the tree has {r['num_tree_joints']} joints, "
+          f"{fixed} fixed or mimic or multi-DOF); root {r['root']}, "
           f"end effector {r['end_effector'] or '(none registered)'}")
     print(f"DOF by Grübler: m (N - 1 - J) + sum f = {g['m']} ({g['N']} - 1 - {g['J']}) + "
           f"{g['sum_f']} = {g['dof']}")
@@ -225,7 +376,7 @@ def fk(args) -> dict:
             f"--q: expected {robot.num_joints} joint values for {robot.name} "
             f"({', '.join(robot.joint_names)}), got {q.size}")
     T = _link_pose(robot, q, link)
-    return {"robot": robot.name, "link": link, "q": q.tolist(), **_pose_dict(T)}
+    return {"robot": robot.name, "link": link, "q": q.tolist(), **_pose_dict(T, robot.dtype)}
 
 
 def _print_pose(r: dict) -> None:
@@ -270,29 +421,37 @@ def ik(args) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    solve = _solve_ik()
-    if solve is None:
-        raise _CommandError("this jaxkin has no solve_ik (jaxkin.ik is missing)")
+    from jaxkin import solve_ik
+
+    steps = _Steps(args, ["load", "solve", "check"])
+    steps.step(f"loading {args.robot}")
     robot = _load_robot(args.robot)
     link = _link(robot, args.link)
-    if args.target is None:
-        T = np.asarray(_link_pose(robot, _ik_target(robot), link), np.float64)
-    else:
-        T = _target_pose(args.target)
+    if args.target is None:  # computed in the robot's dtype
+        T, T_dtype = np.asarray(_link_pose(robot, _ik_target(robot), link)), robot.dtype
+    else:  # as given
+        T, T_dtype = _target_pose(args.target), np.float64
+    steps.step(f"solving IK for {link} (compiles on the first run)")
     t0 = time.perf_counter()
-    res = solve(robot, jnp.asarray(T, robot.dtype), link, key=jax.random.PRNGKey(args.seed),
-                restarts=args.restarts, pos_tol=args.pos_tol, rot_tol=args.rot_tol)
+    res = solve_ik(robot, jnp.asarray(T, robot.dtype), link, key=jax.random.PRNGKey(args.seed),
+                   restarts=args.restarts, pos_tol=args.pos_tol, rot_tol=args.rot_tol)
     res = jax.block_until_ready(res)
     seconds = time.perf_counter() - t0
-    q = np.asarray(res.q, np.float64)
+    steps.step("checking the solution by FK")
+    q = _wrap_continuous(robot, np.asarray(res.q))
     T_q = _link_pose(robot, q, link)
+    steps.close()
+    dtype = robot.dtype
     return {
-        "robot": robot.name, "link": link, "target": _pose_dict(T),
-        "q": q.tolist(), "success": bool(res.success),
-        "position_error": float(res.position_error),
-        "rotation_error": float(res.rotation_error),
-        "iterations": int(res.iterations), "seconds": seconds,
-        "pose": _pose_dict(T_q),
+        "robot": robot.name, "link": link, "target": _pose_dict(T, T_dtype),
+        "q": _num(q, dtype), "joint_names": list(robot.joint_names),
+        "success": bool(res.success),
+        "position_error": _num(res.position_error, dtype),
+        "rotation_error": _num(res.rotation_error, dtype),
+        "pos_tol": args.pos_tol, "rot_tol": args.rot_tol,
+        "iterations": int(res.iterations), "seconds": _sec(seconds),
+        "dtype": str(np.dtype(dtype)),
+        "pose": _pose_dict(T_q, dtype),
     }
 
 
@@ -301,8 +460,9 @@ def _print_ik(r: dict) -> None:
     print(f"{r['robot']}: IK for {r['link']} -> position [{p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}],"
           f" quaternion wxyz [{w[0]:.4f}, {w[1]:.4f}, {w[2]:.4f}, {w[3]:.4f}]")
     print(f"  {'converged' if r['success'] else 'NOT converged'} in {r['iterations']} "
-          f"iterations ({r['seconds']:.2f} s incl. compile): position error "
-          f"{r['position_error']:.2e} m, rotation error {r['rotation_error']:.2e} rad")
+          f"iterations ({r['seconds']:.2f} s): position error {r['position_error']:.2e} m, "
+          f"rotation error {r['rotation_error']:.2e} rad (tolerances "
+          f"{r['pos_tol']:g} m, {r['rot_tol']:g} rad)")
     print(f"  q = [{', '.join(f'{v:.6f}' for v in r['q'])}]")
 
 
@@ -312,79 +472,99 @@ def _print_ik(r: dict) -> None:
 def workspace(args) -> dict:
     from jaxkin import workspace as ws
 
-    robot = _load_robot(args.robot)
-    link = _link(robot, args.link)
     if args.samples < 1:
         raise _CommandError(f"--samples: expected a positive number, got {args.samples}")
+    if args.orientations < 0:
+        raise _CommandError(f"--orientations: expected 0 or more, got {args.orientations}")
+    _check_output(args.out, "--out", (".npz",))
+    _check_output(args.plot, "--plot", _PLOT_SUFFIXES)
     if args.plot:  # fail before the sampling, not after it
         from jaxkin.plot import require_matplotlib
 
         require_matplotlib()
-    progress = not args.json and sys.stderr.isatty()
+    robot = _load_robot(args.robot)
+    link = _link(robot, args.link)
     t0 = time.perf_counter()
     rmap = ws.reachability_map(robot, link, samples=args.samples, voxel_size=args.voxel_size,
-                               key=args.seed, chunk_size=args.chunk_size, progress=progress)
+                               key=args.seed, chunk_size=args.chunk_size,
+                               progress=args.show_progress)
     t_map = time.perf_counter() - t0
     t_cap = None
     if args.orientations:
         n_dir = max(1, args.orientations // 4)
         R = ws.orientation_set(n_dir, max(1, args.orientations // n_dir))
         t1 = time.perf_counter()
-        rmap = ws.capability_index(robot, rmap, R, key=args.seed, progress=progress)
+        rmap = ws.capability_index(robot, rmap, R, key=args.seed, progress=args.show_progress)
         t_cap = time.perf_counter() - t1
     if args.out:
         rmap.save(args.out)
     if args.plot:
         from jaxkin import plot
 
-        quantity = "capability" if rmap.capability is not None else "counts"
-        plot.reachability_slice(rmap, axis=args.plot_axis, quantity=quantity, path=args.plot)
+        plot.reachability_slice(rmap, axis=args.plot_axis, path=args.plot)
     b = ws.boundary(rmap)
+    vol = ws.volume(rmap)
+    dtype = robot.dtype
     out = {
         "robot": robot.name, "link": link, "samples": rmap.samples, "seed": args.seed,
-        "voxel_size": rmap.voxel_size, "grid_shape": list(rmap.shape),
-        "origin": rmap.origin.tolist(),
-        "voxels_reached": int(rmap.reachable.sum()),
-        "volume_m3": float(rmap.reachable.sum() * rmap.voxel_size**3),
+        "voxel_size_m": rmap.voxel_size, "grid_shape": list(rmap.shape),
+        "origin": _num(rmap.origin, dtype),
+        "voxels_reached": vol.voxels,
+        "volume_m3": {
+            "observed": _num(vol.observed_m3, dtype),
+            "estimate": _num(vol.estimate_m3, dtype),
+            "standard_error": _num(vol.standard_error_m3, dtype),
+            "boundary_shell": _num(vol.shell_m3, dtype),
+            "method": "reached voxels x voxel volume; estimate adds the Chao1 count of unseen "
+                      "voxels (a lower bound); the shell is the boundary layer, the scale of "
+                      "the voxelisation error",
+        },
+        "sampled": "reach, bounds, boundary radii and volumes are estimates from samples: "
+                   "they grow towards the true values with --samples",
         "outside_grid": rmap.outside,
-        "reach_m": rmap.reach, "radial_reach_m": rmap.radial_reach,
-        "centre": rmap.centre.tolist(),
-        "lower": rmap.lower.tolist(), "upper": rmap.upper.tolist(),
-        "boundary_radius_m": {"min": float(b.radius[b.hit].min()),
-                              "max": float(b.radius[b.hit].max()),
+        "reach_m": _num(rmap.reach, dtype), "radial_reach_m": _num(rmap.radial_reach, dtype),
+        "reach_from": _num(rmap.centre, dtype),
+        "lower": _num(rmap.lower, dtype), "upper": _num(rmap.upper, dtype),
+        "boundary_radius_m": {"min": _num(b.radius[b.hit].min(), dtype),
+                              "max": _num(b.radius[b.hit].max(), dtype),
                               "directions_hit": int(b.hit.sum()),
                               "directions": int(b.hit.size)},
-        "manipulability_max": float(rmap.manipulability_max.max()),
-        "seconds": t_map, "samples_per_s": rmap.samples / t_map,
-        "peak_rss_mb": _peak_rss_mb(),
+        "manipulability": {"measure": rmap.measure,
+                           "max": _num(rmap.manipulability_max.max(), dtype)},
+        "seconds": _sec(t_map), "samples_per_s": _sec(rmap.samples / t_map),
+        "peak_rss_mb": _sec(_peak_rss_mb()),
         "out": args.out, "plot": args.plot,
     }
     if rmap.capability is not None:
         dex = ws.dexterous_workspace(rmap)
         out["capability"] = {
             "orientations": rmap.num_orientations,
-            "mean_over_reached": float(rmap.capability[rmap.reachable].mean()),
+            "mean_over_reached": _num(rmap.capability[rmap.reachable].mean(), dtype),
             "dexterous_voxels": int(dex.sum()),
-            "dexterous_radius_m": ws.dexterous_radius(rmap),
-            "seconds": t_cap,
+            "dexterous_radius_m": _num(ws.dexterous_radius(rmap), dtype),
+            "seconds": _sec(t_cap),
         }
     return out
 
 
 def _print_workspace(r: dict) -> None:
-    lo, hi = r["lower"], r["upper"]
+    lo, hi, v = r["lower"], r["upper"], r["volume_m3"]
     print(f"{r['robot']}: workspace of {r['link']} from {r['samples']:,} samples "
-          f"(seed {r['seed']}) in {r['seconds']:.2f} s incl. compile "
+          f"(seed {r['seed']}) in {r['seconds']:.2f} s "
           f"({r['samples_per_s']:,.0f} samples/s, peak RSS {r['peak_rss_mb']:.0f} MB)")
-    print(f"  grid {r['grid_shape']} voxels of {r['voxel_size']} m: {r['voxels_reached']:,} "
-          f"reached ({r['volume_m3']:.3f} m^3), {r['outside_grid']} samples outside")
-    print(f"  reach {r['reach_m']:.4f} m from {[round(c, 4) for c in r['centre']]}, "
-          f"{r['radial_reach_m']:.4f} m from the first joint axis")
+    print(f"  grid {r['grid_shape']} voxels of {r['voxel_size_m']} m: {r['voxels_reached']:,} "
+          f"reached, {r['outside_grid']} samples outside")
+    print(f"  volume {v['observed']:.3f} m^3 in reached voxels; at least "
+          f"{v['estimate']:.3f} +- {v['standard_error']:.3f} m^3 with the voxels sampling "
+          f"missed (Chao1), boundary layer {v['boundary_shell']:.3f} m^3")
+    print(f"  reach {r['reach_m']:.4f} m from the first joint at "
+          f"{[round(c, 4) for c in r['reach_from']]}, {r['radial_reach_m']:.4f} m from its axis")
     for d in range(3):
         print(f"  {'xyz'[d]} in [{lo[d]: .4f}, {hi[d]: .4f}] m")
     b = r["boundary_radius_m"]
     print(f"  boundary radius {b['min']:.4f} .. {b['max']:.4f} m over {b['directions_hit']} of "
           f"{b['directions']} directions")
+    print("  (sampled figures: reach, bounds and volumes grow with --samples)")
     if "capability" in r:
         c = r["capability"]
         print(f"  capability over {c['orientations']} orientations: mean "
@@ -398,47 +578,60 @@ def _print_workspace(r: dict) -> None:
 
 # ---- demo ----------------------------------------------------------------------------------
 
+# IK success is judged on the solver's own errors at these tolerances (bench, plot_bench.py).
+_TOLERANCES = ((1e-7, 1e-6), (1e-6, 1e-5), (1e-5, 1e-4), (1e-4, 1e-3), (1e-3, 1e-2),
+               (1e-2, 1e-1))
+
 
 def _ik_batch(robot, link, n: int, seed: int) -> dict | None:
     """Solve n IK problems whose targets are FK poses of random configurations."""
     import jax
     import jax.numpy as jnp
+    import numpy as np
 
-    import jaxkin
+    from jaxkin import link_pose, solve_ik
     from jaxkin.workspace import sample_configurations
 
-    solve = _solve_ik()
-    if solve is None or n < 1:
+    if n < 1:
         return None
     key = jax.random.PRNGKey(seed + 1)
-    T = jaxkin.link_pose(robot, sample_configurations(robot, key, n), link)
-    fn = jax.jit(lambda r, t, k: solve(r, t, link, key=k))
-    res, compile_s, best = _timed(fn, robot, T, jax.random.PRNGKey(seed), repeats=2)
-    return {"targets": n, "success_rate": float(jnp.mean(res.success)),
-            "median_iterations": float(jnp.median(res.iterations)),
-            "solves_per_s": n / best, "seconds": best, "compile_s": compile_s}
+    T = jax.jit(link_pose, static_argnames="link")(
+        robot, sample_configurations(robot, key, n), link=link)
+    fn = jax.jit(lambda r, t, k: solve_ik(r, t, link, key=k))
+    res, cost, best = _timed(fn, robot, T, jax.random.PRNGKey(seed), repeats=2)
+    pe, re = np.asarray(res.position_error), np.asarray(res.rotation_error)
+    dtype = robot.dtype
+    return {"targets": n, "success_rate": _num(jnp.mean(res.success), dtype),
+            "median_iterations": float(np.median(np.asarray(res.iterations))),
+            "solves_per_s": _sec(n / best), "seconds": _sec(best), **cost,
+            "success_vs_tolerance": [
+                {"pos_tol_m": p, "rot_tol_rad": r,
+                 "fraction": _num(np.mean((pe <= p) & (re <= r)), dtype)}
+                for p, r in _TOLERANCES]}
 
 
 def demo(args) -> dict:
     """FK, Jacobians and manipulability over a batch of random configurations."""
+    steps = _Steps(args, ["load", "fk", "fk_ee", "jacobian", "manip", "ik"])
+    steps.step(f"loading {args.robot}")
     import jax
     import jax.numpy as jnp
+    import numpy as np
 
-    import jaxkin
-    from jaxkin import robots
+    from jaxkin import forward_kinematics, link_pose
+    from jaxkin import workspace as ws
     from jaxkin.kinematics import jacobian as jac
     from jaxkin.kinematics import manipulability as manip
 
     robot = _load_robot(args.robot)
-    link = args.link or robots.end_effector(robot)
+    link = _link(robot, args.link)
     n = args.samples
-    key = jax.random.PRNGKey(args.seed)
-    lo = jnp.where(jnp.isfinite(robot.lower), robot.lower, -jnp.pi)
-    hi = jnp.where(jnp.isfinite(robot.upper), robot.upper, jnp.pi)
-    q = jax.random.uniform(key, (n, robot.num_joints), robot.dtype, lo, hi)
+    if n < 1:
+        raise _CommandError(f"--samples: expected a positive number, got {n}")
+    q = ws.sample_configurations(robot, jax.random.PRNGKey(args.seed), n)
 
-    fk_all = jax.jit(jaxkin.forward_kinematics)
-    fk_ee = jax.jit(lambda r, q: jaxkin.link_pose(r, q, link))
+    fk_all = jax.jit(forward_kinematics)
+    fk_ee = jax.jit(lambda r, q: link_pose(r, q, link))
     jac_ee = jax.jit(lambda r, q: jac.jacobian(r, q, link, "world_aligned"))
 
     @jax.jit
@@ -447,30 +640,44 @@ def demo(args) -> dict:
         m = manip.measures(J, "linear")
         return m.mu3, manip.singular_values(J)[..., -1]
 
-    X, c_all, t_all = _timed(fk_all, robot, q)
+    steps.step(f"FK of all links, {n:,} configurations")
+    _, c_all, t_all = _timed(fk_all, robot, q)
+    steps.step(f"FK of {link}")
     T, c_ee, t_ee = _timed(fk_ee, robot, q)
-    J, c_j, t_j = _timed(jac_ee, robot, q)
+    steps.step("Jacobians")
+    _, c_j, t_j = _timed(jac_ee, robot, q)
+    steps.step("manipulability and SVD")
     (mu3, smin), c_m, t_m = _timed(manipulability, robot, q)
-    reach = jnp.linalg.norm(T[:, :3, 3] - X[:, 0, :3, 3], axis=-1)
+    centre, _ = ws.first_joint_axis(robot, link)
+    reach = np.linalg.norm(np.asarray(T[:, :3, 3], np.float64) - centre, axis=-1)
     near = float(jnp.mean(smin < args.singular_tol))
+    dtype = robot.dtype
     out = {
         "robot": robot.name,
         "link": link,
         "samples": n,
         "device": str(jax.devices()[0]),
         "dtype": str(q.dtype),
-        "fk_all_links": {"configs_per_s": n / t_all, "compile_s": c_all},
-        "fk_end_effector": {"configs_per_s": n / t_ee, "compile_s": c_ee},
-        "jacobian": {"configs_per_s": n / t_j, "compile_s": c_j},
-        "manipulability": {"configs_per_s": n / t_m, "compile_s": c_m},
-        "reach_m": {"min": float(reach.min()), "max": float(reach.max())},
-        "mu3_linear": {"median": float(jnp.median(mu3)), "max": float(mu3.max())},
-        "fraction_near_singular": near,
+        "fk_all_links": {"configs_per_s": _sec(n / t_all), **c_all},
+        "fk_end_effector": {"configs_per_s": _sec(n / t_ee), **c_ee},
+        "jacobian": {"configs_per_s": _sec(n / t_j), **c_j},
+        "manipulability": {"configs_per_s": _sec(n / t_m), **c_m},
+        "reach_m": {"min": _num(reach.min(), dtype), "max": _num(reach.max(), dtype),
+                    "from": _num(centre, dtype),
+                    "definition": "distance of the link from the first joint that moves it "
+                                  "(as jaxkin workspace); sampled, so max is a lower bound"},
+        "mu3_linear": {"median": _num(jnp.median(mu3), dtype), "max": _num(mu3.max(), dtype)},
+        "fraction_near_singular": _num(near, dtype),
         "singular_tol": args.singular_tol,
     }
+    steps.step(f"IK of {args.ik_samples:,} targets")
     ik_stats = _ik_batch(robot, link, args.ik_samples, args.seed)
+    steps.close()
     if ik_stats is not None:
         out["ik"] = ik_stats
+    for key in ("trace_s", "compile_s"):
+        out[f"{key}_total"] = _sec(sum(v[key] for v in out.values()
+                                       if isinstance(v, dict) and key in v))
     return out
 
 
@@ -482,8 +689,10 @@ def _print_demo(r: dict) -> None:
                        ("manipulability", "Jacobian + manipulability + SVD")):
         v = r[key]
         print(f"  {label:34s} {v['configs_per_s'] / 1e6:8.2f} M configs/s"
-              f"   (compile {v['compile_s']:.2f} s)")
-    print(f"  reach from base: {r['reach_m']['min']:.3f} .. {r['reach_m']['max']:.3f} m")
+              f"   (trace {v['trace_s']:.2f} s, compile {v['compile_s']:.2f} s)")
+    c = r["reach_m"]["from"]
+    print(f"  reach from the first joint at [{c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}]: "
+          f"{r['reach_m']['min']:.3f} .. {r['reach_m']['max']:.3f} m (sampled)")
     print(f"  Yoshikawa mu3 (linear): median {r['mu3_linear']['median']:.4f}, "
           f"max {r['mu3_linear']['max']:.4f}")
     print(f"  near singular (sigma_min < {r['singular_tol']}): "
@@ -493,49 +702,70 @@ def _print_demo(r: dict) -> None:
         print(f"  IK, {v['targets']:,} reachable random targets: "
               f"{100 * v['success_rate']:.1f}% solved in {v['seconds']:.3f} s "
               f"({v['solves_per_s']:,.0f} solves/s, median {v['median_iterations']:.0f} "
-              f"iterations; compile {v['compile_s']:.2f} s)")
+              f"iterations; trace {v['trace_s']:.2f} s, compile {v['compile_s']:.2f} s)")
+    print(f"  in all: tracing {r['trace_s_total']:.2f} s, compiling {r['compile_s_total']:.2f} s"
+          " (compiled programs are cached between runs; tracing is not)")
 
 
 # ---- bench ---------------------------------------------------------------------------------
 
 
 def bench(args) -> dict:
-    """FK, Jacobian and IK throughput at one batch size (a short version of benchmarks/)."""
+    """FK, Jacobian and IK throughput at a few batch sizes (a short version of benchmarks/)."""
+    for option, sizes in (("--batch", args.batch), ("--ik-batch", args.ik_batch)):
+        if any(n < 0 for n in sizes) or option == "--batch" and any(n < 1 for n in sizes):
+            raise _CommandError(f"{option}: expected positive batch sizes, got {sizes}")
+    _check_output(args.out, "--out", (".json",))
+    n_steps = 3 * len(args.batch) + sum(1 for n in args.ik_batch if n > 0)
+    steps = _Steps(args, ["load"] + ["step"] * n_steps)
+    steps.step(f"loading {args.robot}")
     import jax
 
-    import jaxkin
+    from jaxkin import forward_kinematics, link_pose
     from jaxkin.kinematics import jacobian as jac
     from jaxkin.workspace import sample_configurations
 
     robot = _load_robot(args.robot)
     link = _link(robot, args.link)
-    n = args.batch
-    if n < 1:
-        raise _CommandError(f"--batch: expected a positive batch size, got {n}")
-    q = sample_configurations(robot, jax.random.PRNGKey(args.seed), n)
-    rows = {}
-    for name, fn in (
-        ("fk_all_links", jax.jit(jaxkin.forward_kinematics)),
-        ("fk_end_effector", jax.jit(lambda r, q: jaxkin.link_pose(r, q, link))),
+    programs = (
+        ("fk_all_links", jax.jit(forward_kinematics)),
+        ("fk_end_effector", jax.jit(lambda r, q: link_pose(r, q, link))),
         ("jacobian", jax.jit(lambda r, q: jac.jacobian(r, q, link, "world_aligned"))),
-    ):
-        _, c, t = _timed(fn, robot, q, repeats=args.repeats)
-        rows[name] = {"batch": n, "seconds": t, "per_s": n / t, "compile_s": c}
-    ik_stats = _ik_batch(robot, link, args.ik_batch, args.seed)
-    if ik_stats is not None:
-        rows["ik"] = {"batch": ik_stats["targets"], "seconds": ik_stats["seconds"],
-                      "per_s": ik_stats["solves_per_s"], "compile_s": ik_stats["compile_s"],
-                      "success_rate": ik_stats["success_rate"]}
-    return {"robot": robot.name, "link": link, "device": str(jax.devices()[0]),
-            "dtype": str(q.dtype), "results": rows}
+    )
+    rows = []
+    for n in args.batch:
+        q = sample_configurations(robot, jax.random.PRNGKey(args.seed), n)
+        for name, fn in programs:
+            steps.step(f"{name}, batch {n:,}")
+            _, cost, t = _timed(fn, robot, q, repeats=args.repeats)
+            rows.append({"name": name, "batch": n, "seconds": _sec(t), "per_s": _sec(n / t),
+                         **cost})
+    for n in args.ik_batch:
+        if n < 1:
+            continue
+        steps.step(f"IK, batch {n:,}")
+        s = _ik_batch(robot, link, n, args.seed) or {}
+        rows.append({"name": "ik", "batch": n, "seconds": s["seconds"],
+                     "per_s": s["solves_per_s"], "trace_s": s["trace_s"],
+                     "compile_s": s["compile_s"],
+                     "success_rate": s["success_rate"],
+                     "success_vs_tolerance": s["success_vs_tolerance"]})
+    steps.close()
+    out = {"robot": robot.name, "link": link, "device": str(jax.devices()[0]),
+           "dtype": str(robot.dtype), "jax": jax.__version__, "jaxkin": __version__,
+           "repeats": args.repeats, "results": rows}
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(out, f, indent=2)
+    return out
 
 
 def _print_bench(r: dict) -> None:
     print(f"jaxkin bench: {r['robot']} -> {r['link']} ({r['dtype']} on {r['device']}); "
-          f"best of repeats, compile excluded")
-    for name, v in r["results"].items():
+          f"best of {r['repeats']} repeats, compile excluded")
+    for v in r["results"]:
         extra = f", {100 * v['success_rate']:.1f}% solved" if "success_rate" in v else ""
-        print(f"  {name:18s} batch {v['batch']:>7,}  {v['seconds'] * 1e3:9.3f} ms  "
+        print(f"  {v['name']:18s} batch {v['batch']:>7,}  {v['seconds'] * 1e3:9.3f} ms  "
               f"{v['per_s']:14,.0f} /s   (compile {v['compile_s']:.2f} s{extra})")
 
 
@@ -543,60 +773,81 @@ def _print_bench(r: dict) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="jaxkin", description=__doc__.splitlines()[0],
-                     formatter_class=argparse.RawDescriptionHelpFormatter,
-                     epilog="\n".join(__doc__.splitlines()[2:]))
+    doc = __doc__.splitlines()
+    parser = _Parser(prog="jaxkin", description=doc[0], formatter_class=_Formatter,
+                     epilog="\n".join(doc[2:]))
+    parser.add_argument("--version", action="version", version=f"jaxkin {__version__}")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("robot", nargs="?", default="panda",
                         help="bundled robot name or URDF path (default: panda)")
-    common.add_argument("--json", action="store_true", help="machine-readable output")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    common.add_argument("--json", action="store_true",
+                        help="machine-readable output on stdout, errors included")
+    common.add_argument("--quiet", action="store_true", help="no progress bars")
+    common.add_argument("--progress", action="store_true",
+                        help="progress bars on stderr even when it is not a terminal")
+    common.add_argument("--no-cache", action="store_true",
+                        help="do not use the compilation cache (also: JAXKIN_NO_CACHE=1)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    sub.add_parser("info", parents=[common], help="links, joints, limits and DOF of a robot")
+    def command(name: str, text: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, parents=[common], help=text, description=text,
+                              formatter_class=_Formatter)
 
-    p = sub.add_parser("fk", parents=[common], help="pose of a link at a configuration")
+    p = command("info", "links, joints, limits and DOF of a robot")
+    p.add_argument("--list", action="store_true", help="list the bundled robots and exit")
+
+    p = command("fk", "pose of a link at a configuration")
     p.add_argument("--q", type=float, nargs="+", default=None, metavar="Q",
                    help="joint values in robot.joint_names order (default: 0 within limits)")
-    p.add_argument("--link", default=None, help="link (default: the end effector)")
+    p.add_argument("--link", default=None, help="link (default: the robot's end effector)")
 
-    p = sub.add_parser("ik", parents=[common], help="joint values that reach a pose")
+    p = command("ik", "joint values that reach a pose")
     p.add_argument("--target", type=float, nargs=7, default=None,
                    metavar=("X", "Y", "Z", "QW", "QX", "QY", "QZ"),
                    help="target position (m) and unit quaternion [w x y z] in the world frame "
                         "(default: the pose at the middle of the joint ranges)")
-    p.add_argument("--link", default=None, help="link (default: the end effector)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--restarts", type=int, default=8)
-    p.add_argument("--pos-tol", type=float, default=1e-6, help="metres")
-    p.add_argument("--rot-tol", type=float, default=1e-5, help="radians")
+    p.add_argument("--link", default=None, help="link (default: the robot's end effector)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the restarts")
+    p.add_argument("--restarts", type=int, default=8, help="random restarts in the batch")
+    p.add_argument("--pos-tol", type=float, default=1e-6, help="position tolerance, metres")
+    p.add_argument("--rot-tol", type=float, default=1e-5, help="rotation tolerance, radians")
 
-    p = sub.add_parser("workspace", parents=[common],
-                       help="reachability map by sampling (optionally capability by IK)")
-    p.add_argument("--link", default=None, help="link (default: the end effector)")
-    p.add_argument("--samples", type=int, default=200_000)
-    p.add_argument("--voxel-size", type=float, default=0.05, help="metres")
-    p.add_argument("--chunk-size", type=int, default=65_536)
-    p.add_argument("--seed", type=int, default=0)
+    p = command("workspace", "reachability map by sampling (optionally capability by IK)")
+    p.add_argument("--link", default=None, help="link (default: the robot's end effector)")
+    p.add_argument("--samples", type=int, default=200_000, help="configurations to sample")
+    p.add_argument("--voxel-size", type=float, default=0.05, help="voxel edge, metres")
+    p.add_argument("--chunk-size", type=int, default=65_536, help="samples per jitted chunk")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--orientations", type=int, default=0,
-                   help="capability index over about this many orientations (IK; default off)")
+                   help="capability index over about this many orientations per voxel "
+                        "(batched IK; 0 = off)")
     p.add_argument("--out", default=None, help="write the map to this .npz file")
-    p.add_argument("--plot", default=None, help="write a heat-map slice to this PNG")
-    p.add_argument("--plot-axis", choices=("x", "y", "z"), default="z")
+    p.add_argument("--plot", default=None,
+                   help="write a slice of the map, coloured by capability (with "
+                        "--orientations) or by manipulability, to this image (.png, .pdf, "
+                        ".svg); needs matplotlib: pip install 'jaxkin[plot]'")
+    p.add_argument("--plot-axis", choices=("x", "y", "z"), default="z",
+                   help="the slice is normal to this axis")
 
-    p = sub.add_parser("demo", parents=[common],
-                       help="batched FK, Jacobians, manipulability and IK on a robot")
-    p.add_argument("--link", default=None, help="end-effector link (default: the robot's)")
-    p.add_argument("--samples", type=int, default=100_000)
+    p = command("demo", "batched FK, Jacobians, manipulability and IK on a robot")
+    p.add_argument("--link", default=None, help="link (default: the robot's end effector)")
+    p.add_argument("--samples", type=int, default=100_000, help="random configurations")
     p.add_argument("--ik-samples", type=int, default=1_000, help="IK targets (0: skip IK)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--singular-tol", type=float, default=1e-2)
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--singular-tol", type=float, default=1e-2,
+                   help="a configuration is near-singular if sigma_min(J) is below this")
 
-    p = sub.add_parser("bench", parents=[common], help="FK / Jacobian / IK throughput")
-    p.add_argument("--link", default=None, help="link (default: the end effector)")
-    p.add_argument("--batch", type=int, default=4096)
-    p.add_argument("--ik-batch", type=int, default=256, help="IK targets (0: skip IK)")
-    p.add_argument("--repeats", type=int, default=10)
-    p.add_argument("--seed", type=int, default=0)
+    p = command("bench", "FK / Jacobian / IK throughput of a robot at a few batch sizes")
+    p.add_argument("--link", default=None, help="link (default: the robot's end effector)")
+    p.add_argument("--batch", type=int, nargs="+", default=[4096],
+                   help="FK and Jacobian batch sizes")
+    p.add_argument("--ik-batch", type=int, nargs="+", default=[256],
+                   help="IK batch sizes (0: skip IK)")
+    p.add_argument("--repeats", type=int, default=10, help="timed calls; the best is reported")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--out", default=None,
+                   help="also write the JSON to this .json file (benchmarks/plot_bench.py "
+                        "draws it)")
     return parser
 
 
@@ -610,15 +861,39 @@ _COMMANDS = {
 }
 
 
+def _use_cache(args) -> None:
+    """The persistent compilation cache, unless turned off; a failure only warns."""
+    from jaxkin.cache import DISABLE_ENV
+
+    if args.no_cache or os.environ.get(DISABLE_ENV, "").strip().lower() in ("1", "true", "yes"):
+        return
+    from jaxkin.cache import enable_compilation_cache
+
+    try:
+        enable_compilation_cache()
+    except OSError as e:
+        print(f"jaxkin: warning: no compilation cache ({_one_line(e)})", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = _parser()
+    if not argv:
+        parser.print_help()
+        return 0
+    _Parser.json_errors = "--json" in argv
+    args = parser.parse_args(argv)
+    if args.command is None:  # options but no command, e.g. `jaxkin --json`
+        parser.error("a command is required (info, fk, ik, workspace, demo, bench)")
+    args.show_progress = args.progress or (not args.quiet and sys.stderr.isatty())
     run, show = _COMMANDS[args.command]
     try:
+        if args.command != "info":
+            _use_cache(args)
         result = run(args)
     except (_CommandError, KeyError, ValueError, OSError, ImportError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
-        msg = " ".join(str(msg).split())  # one line
-        print(f"jaxkin {args.command}: error: {msg}", file=sys.stderr)
+        _report_error(args.command, msg, args.json)
         return 2
     if args.json:
         print(json.dumps(result, indent=2))

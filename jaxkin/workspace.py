@@ -43,22 +43,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.ik.solve import solve_ik
 from jaxkin.kinematics import manipulability as manip
 from jaxkin.kinematics.fk import forward_kinematics, link_pose
 from jaxkin.kinematics.jacobian import jacobian
 from jaxkin.model.robot import Robot
+from jaxkin.progress import progress_bar
 
 __all__ = [
     "Boundary",
     "ReachabilityMap",
+    "Volume",
     "boundary",
     "capability_index",
     "dexterous_radius",
     "dexterous_workspace",
+    "first_joint_axis",
     "orientation_set",
     "reachability_map",
     "sample_configurations",
     "sampling_bounds",
+    "volume",
 ]
 
 DEFAULT_CHUNK = 65_536
@@ -229,8 +234,16 @@ class ReachabilityMap:
         return cls(**kw)
 
 
-def _first_axis(robot: Robot, link: str) -> tuple[np.ndarray, np.ndarray]:
-    """Origin and unit axis (world) of the first joint moving `link` (zeros if it has none)."""
+def first_joint_axis(robot: Robot, link: str) -> tuple[np.ndarray, np.ndarray]:
+    """Origin and unit axis (world, at q = 0) of the first joint that moves `link`.
+
+    The origin is the point a map's ``reach`` is measured from (the shoulder of an arm, not
+    its base plate); the axis is zero if that joint is not revolute or continuous, and both
+    are zero if no joint moves the link.
+
+    Returns:
+        ((3,), (3,)) float64 arrays, metres and a unit vector.
+    """
     chain = robot.ancestors(link)
     q0 = jnp.zeros(robot.num_joints, robot.dtype)
     for i in chain:
@@ -317,16 +330,6 @@ def _pilot_positions(robot, key, *, link, num):
     return link_pose(robot, sample_configurations(robot, key, num), link)[:, :3, 3]
 
 
-def _progress(total: int, enabled: bool, desc: str):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # optional extra "progress": no bar without it
-        return None
-    return tqdm(total=total, desc=desc, unit="samples", unit_scale=True, leave=False)
-
-
 def reachability_map(
     robot: Robot,
     link: str | None = None,
@@ -361,8 +364,7 @@ def reachability_map(
         part: Jacobian part of the manipulability measure: "linear", "angular" or "full".
         direction_bins: (n_el, n_az) equal-area direction bins of the boundary estimate.
         centre: (3,) point the reach is measured from (default: origin of the first joint).
-        progress: show a tqdm progress bar (needs the optional ``tqdm``; silently none
-            without it).
+        progress: show a progress bar on stderr (tqdm if installed, else a text bar).
     Returns:
         The `ReachabilityMap`.
     Raises:
@@ -400,22 +402,22 @@ def reachability_map(
     if math.prod(shape) > 2**28:
         raise ValueError(f"grid of {shape} voxels is too large; increase voxel_size")
 
-    axis_point, axis = _first_axis(robot, link)
+    axis_point, axis = first_joint_axis(robot, link)
     c = axis_point if centre is None else np.asarray(centre, np.float64).reshape(3)
     state = _init_state(shape, n_el * n_az, dtype)
     origin = jnp.asarray(lo, dtype)
     vs = jnp.asarray(voxel_size, dtype)
     geometry = (jnp.asarray(c, dtype), jnp.asarray(axis_point, dtype), jnp.asarray(axis, dtype))
-    bar = _progress(samples, progress, f"workspace {robot.name}:{link}")
+    bar = progress_bar(samples, f"workspace {robot.name}:{link}", unit="samples",
+                       enabled=progress)
     kw = dict(link=link, chunk=chunk, shape=shape, part=part, bins=(n_el, n_az))
     for start in range(0, samples, chunk):
         n_valid = min(chunk, samples - start)
         state = _accumulate(robot, jkey, start, n_valid, state, origin, vs, *geometry, **kw)
-        if bar is not None:
+        if progress:
             jax.block_until_ready(state["outside"])
-            bar.update(n_valid)
-    if bar is not None:
-        bar.close()
+        bar.update(n_valid)
+    bar.close()
     host = {k: np.asarray(v) for k, v in state.items()}
     counts = host["counts"].astype(np.int64).reshape(shape)
     mu_sum = host["mu_sum"].reshape(shape)
@@ -472,6 +474,57 @@ def boundary(rmap: ReachabilityMap) -> Boundary:
     return Boundary(dirs, radius, radius > 0)
 
 
+class Volume(NamedTuple):
+    """Volume of the reached voxels of a map, with an estimate of what sampling missed.
+
+    observed_m3: reached voxels times the voxel volume: grows with the sample count (voxels
+    that no sample has hit yet are missing) and, at the boundary, counts whole voxels that are
+    only partly reachable (an excess of about half the `shell_m3`).
+    estimate_m3, standard_error_m3: the voxel volume corrected for unseen voxels by the
+    bias-corrected Chao1 estimator from the voxels hit once (f1) and twice (f2):
+    S = S_obs + f1 (f1 - 1) / (2 (f2 + 1)), with its standard error. Chao1 is a lower bound
+    when hit probabilities differ a lot between voxels (they do near the boundary), so read it
+    as "at least"; it converges as the samples grow, where `observed_m3` only creeps up.
+    shell_m3: volume of the reached voxels with an unreached face neighbour (the boundary
+    layer, the scale of the discretisation error).
+    voxels, singletons, doubletons: S_obs, f1, f2.
+    """
+
+    observed_m3: float
+    estimate_m3: float
+    standard_error_m3: float
+    shell_m3: float
+    voxels: int
+    singletons: int
+    doubletons: int
+
+
+def volume(rmap: ReachabilityMap) -> Volume:
+    """Reachable volume of a map: observed, Chao1-corrected for unseen voxels, and its error.
+
+    References:
+        A. Chao, "Nonparametric estimation of the number of classes in a population",
+        Scandinavian Journal of Statistics 11 (1984) 265-270; the bias-corrected form and its
+        variance as in R. K. Colwell, EstimateS user's guide (2013), appendix B.
+    """
+    counts = np.asarray(rmap.counts)
+    reached = counts > 0
+    s_obs, f1, f2 = int(reached.sum()), int((counts == 1).sum()), int((counts == 2).sum())
+    unseen = f1 * (f1 - 1) / (2.0 * (f2 + 1))
+    var = (unseen + f1 * (2 * f1 - 1) ** 2 / (4.0 * (f2 + 1) ** 2)
+           + f1**2 * f2 * (f1 - 1) ** 2 / (4.0 * (f2 + 1) ** 4))
+    padded = np.pad(reached, 1)
+    interior = np.ones_like(reached)
+    for d in range(3):
+        for shift in (-1, 1):
+            interior &= np.roll(padded, shift, axis=d)[1:-1, 1:-1, 1:-1]
+    v = rmap.voxel_size**3
+    return Volume(observed_m3=s_obs * v, estimate_m3=(s_obs + unseen) * v,
+                  standard_error_m3=float(np.sqrt(var)) * v,
+                  shell_m3=int((reached & ~interior).sum()) * v,
+                  voxels=s_obs, singletons=f1, doubletons=f2)
+
+
 def orientation_set(num_directions: int = 20, num_rolls: int = 6) -> np.ndarray:
     """A deterministic, near-uniform set of num_directions * num_rolls rotations.
 
@@ -502,15 +555,6 @@ def orientation_set(num_directions: int = 20, num_rolls: int = 6) -> np.ndarray:
     return np.stack([x, y, zz], axis=-1).reshape(-1, 3, 3)
 
 
-def _solver():
-    import jaxkin
-
-    solve = getattr(jaxkin, "solve_ik", None)
-    if solve is None:  # not re-exported yet
-        from jaxkin.ik import solve_ik as solve
-    return solve
-
-
 def _freeze(v):
     """Arrays and lists as nested tuples, so IK options can be static jit arguments."""
     if isinstance(v, np.ndarray | jax.Array | list):
@@ -521,7 +565,7 @@ def _freeze(v):
 
 @functools.partial(jax.jit, static_argnames=("link", "options"))
 def _ik_success(robot, targets, key, *, link, options):
-    return _solver()(robot, targets, link, key=key, **dict(options)).success
+    return solve_ik(robot, targets, link, key=key, **dict(options)).success
 
 
 def capability_index(
@@ -547,7 +591,7 @@ def capability_index(
         orientations: (N, 3, 3) rotations (default `orientation_set()`: 120).
         key: int seed or PRNGKey for the IK restarts.
         chunk_size: IK targets per batched call.
-        progress: tqdm progress bar (optional dependency).
+        progress: show a progress bar on stderr (tqdm if installed, else a text bar).
         **ik_options: passed to `jaxkin.solve_ik` (restarts, pos_tol, max_iters, ...).
     Returns:
         A copy of `rmap` with ``capability`` (nx, ny, nz) in [0, 1] and ``num_orientations``.
@@ -572,7 +616,8 @@ def capability_index(
     options = tuple(sorted((k, _freeze(v)) for k, v in ik_options.items()))  # hashable
     solve = functools.partial(_ik_success, link=rmap.link, options=options)
     ok = np.zeros(total, bool)
-    bar = _progress(total, progress, f"capability {robot.name}:{rmap.link}")
+    bar = progress_bar(total, f"capability {robot.name}:{rmap.link}", unit="targets",
+                       enabled=progress)
     for c, start in enumerate(range(0, total, chunk)):
         block = T[start:start + chunk]
         n = block.shape[0]
@@ -580,10 +625,8 @@ def capability_index(
             block = np.concatenate([block, np.broadcast_to(block[:1], (chunk - n, 4, 4))])
         s = solve(robot, jnp.asarray(block, dtype), jax.random.fold_in(jkey, c))
         ok[start:start + n] = np.asarray(s)[:n]
-        if bar is not None:
-            bar.update(n)
-    if bar is not None:
-        bar.close()
+        bar.update(n)
+    bar.close()
     cap = np.zeros(rmap.shape)
     if M:
         cap[tuple(reached.T)] = ok.reshape(M, N).mean(axis=1)

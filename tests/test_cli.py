@@ -1,7 +1,8 @@
 """The command line end to end (one subprocess per subcommand, run side by side) and in-process.
 
-Subprocesses run without x64 (float32, as users get it); their JSON is checked against the
-library in float64 here, and against scipy for quaternions.
+Subprocesses run without x64 (float32, as users get it) and with the compilation cache in a
+temporary directory; their JSON is checked against the library in float64 here, against scipy
+for quaternions, numpy's angle for wrapping, and published dimensions of the robots.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from jaxkin import workspace as ws
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BAD = ROOT / "tests" / "fixtures" / "bad"
 Q = [0.3, -0.4, 0.2, -2.0, 0.1, 1.5, 0.7]
-Q_IK = [0.4, -0.9, 1.1]  # planar_3r: its IK compiles faster than the Panda's
+CONTINUOUS = ROOT / "tests" / "fixtures" / "continuous.urdf"
+Q_IK = [0.0, 0.0, 3.0, -2.5]  # castor swivel near pi: wrapping matters
 
 
 def _quat_wxyz(R) -> np.ndarray:
@@ -41,29 +43,46 @@ def _same_quat(a, b, atol):
 def runs(tmp_path_factory):
     """Start every subprocess at once (JAX start-up dominates), then collect them."""
     tmp = tmp_path_factory.mktemp("cli")
-    T_ik = np.asarray(jaxkin.link_pose(jaxkin.robots.planar_3r(), jnp.asarray(Q_IK), "link3"))
+    robot = jaxkin.load_urdf(CONTINUOUS)
+    T_ik = np.asarray(jaxkin.link_pose(robot, jnp.asarray(Q_IK), "castor_wheel"))
     target = [float(v) for v in (*T_ik[:3, 3], *_quat_wxyz(T_ik[:3, :3]))]
+    ik = ["ik", str(CONTINUOUS), "--link", "castor_wheel", "--target", *map(repr, target),
+          "--json"]
     commands = {
         "info": ["info", "--json"],
+        "info_ur5": ["info", "ur5", "--json"],
         "fk": ["fk", "panda", "--q", *map(str, Q), "--link", "panda_link8", "--json"],
-        "ik": ["ik", "planar_3r", "--target", *map(repr, target), "--json"],
+        "ik": ik,
         "workspace": ["workspace", "planar_3r", "--samples", "5000", "--voxel-size", "0.25",
                       "--seed", "4", "--out", str(tmp / "map.npz"), "--plot",
-                      str(tmp / "map.png"), "--json"],
-        "demo": ["demo", "planar_3r", "--samples", "2000", "--ik-samples", "50", "--json"],
-        "bench": ["bench", "planar_3r", "--batch", "256", "--ik-batch", "0", "--repeats", "2",
-                  "--json"],
+                      str(tmp / "map.png"), "--json", "--progress"],
+        "demo": ["demo", "panda", "--samples", "256", "--ik-samples", "0", "--json"],
+        "bench": ["bench", "planar_3r", "--batch", "64", "256", "--ik-batch", "0",
+                  "--repeats", "2", "--json", "--out", str(tmp / "bench.json")],
         "error": ["fk", str(tmp / "missing.urdf")],
+        "error_json": ["fk", str(tmp / "missing.urdf"), "--json"],
     }
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
+           "JAXKIN_CACHE_DIR": str(tmp / "cache")}
     env.pop("JAX_ENABLE_X64", None)
-    procs = {k: subprocess.Popen([sys.executable, "-m", "jaxkin", *argv], cwd=ROOT, env=env,
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for k, argv in commands.items()}
-    out = {}
-    for k, p in procs.items():
+    env.pop("JAXKIN_NO_CACHE", None)
+
+    def start(argv, **kw):
+        return subprocess.Popen([sys.executable, "-m", "jaxkin", *argv], cwd=ROOT,
+                                env={**env, **kw}, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+
+    def finish(p):
         stdout, stderr = p.communicate(timeout=600)
-        out[k] = (p.returncode, stdout, stderr)
+        return p.returncode, stdout, stderr
+
+    procs = {k: start(argv) for k, argv in commands.items()}
+    procs["ik_no_cache"] = start(ik, JAXKIN_NO_CACHE="1", JAXKIN_CACHE_DIR=str(tmp / "unused"))
+    out = {k: finish(p) for k, p in procs.items()}
+    # The same IK again: every program it needs is in the cache now, so nothing is written.
+    before = sorted(os.listdir(tmp / "cache"))
+    out["ik_warm"] = finish(start(ik))
+    out["cache_files"] = (before, sorted(os.listdir(tmp / "cache")))
     return out, tmp, T_ik
 
 
@@ -77,7 +96,8 @@ def test_info_lists_the_tree_and_the_grubler_dof(runs):
     r = _json(runs, "info")
     panda = jaxkin.robots.panda()
     assert r["robot"] == "panda" and r["links"] == list(panda.link_names)
-    assert r["num_coordinates"] == panda.num_joints == r["grubler"]["dof"]
+    assert r["num_joints"] == panda.num_joints == r["grubler"]["dof"] == 7
+    assert r["num_tree_joints"] == 10  # 7 revolute, 3 fixed (flange, hand, tcp)
     g = r["grubler"]
     assert g["dof"] == jaxkin.grubler(g["N"], [1] * 7 + [0] * (g["J"] - 7))
     coords = [c for j in r["joints"] for c in j["coordinates"]]
@@ -95,12 +115,20 @@ def test_fk_equals_link_pose(runs):
     _same_quat(r["quaternion_wxyz"], _quat_wxyz(T[:3, :3]), 1e-5)
 
 
-def test_ik_reaches_the_target(runs):
+def test_info_num_joints_is_the_robots(runs):
+    r = _json(runs, "info_ur5")
+    assert r["num_joints"] == jaxkin.robots.ur5().num_joints == 6  # MR Example 4.5: 6R
+    assert r["num_tree_joints"] == 7 and len(r["joints"]) == 7  # and the fixed ee joint
+
+
+def test_ik_reaches_the_target_with_continuous_angles_wrapped(runs):
     r = _json(runs, "ik")
     _, _, T_ik = runs
-    assert r["success"] and r["position_error"] < 1e-4 and r["link"] == "link3"
+    assert r["success"] and r["position_error"] < 1e-4 and r["link"] == "castor_wheel"
     q = np.asarray(r["q"])
-    T = np.asarray(jaxkin.link_pose(jaxkin.robots.planar_3r(), jnp.asarray(q), "link3"))
+    robot = jaxkin.load_urdf(CONTINUOUS)
+    assert all(robot.continuous) and np.all(q > -np.pi) and np.all(q <= np.pi)
+    T = np.asarray(jaxkin.link_pose(robot, jnp.asarray(q), "castor_wheel"))
     np.testing.assert_allclose(T[:3, 3], T_ik[:3, 3], atol=1e-4)
     np.testing.assert_allclose(T[:3, :3], T_ik[:3, :3], atol=1e-4)
 
@@ -119,24 +147,39 @@ def test_workspace_writes_the_map_and_the_plot(runs):
                                                   np.array(m.shape))
     png = (tmp / "map.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 3000
+    # The volume says how it depends on sampling; the estimate only adds unseen voxels.
+    v = r["volume_m3"]
+    assert v["observed"] == pytest.approx(r["voxels_reached"] * 0.25**3, rel=1e-6)
+    assert v["estimate"] >= v["observed"] and v["standard_error"] >= 0
+    assert "Chao1" in v["method"] and "--samples" in r["sampled"]
+    assert "workspace planar_3r:link3" in runs[0]["workspace"][2]  # --progress: a bar
 
 
-def test_demo_keeps_its_keys_and_adds_ik(runs):
+def test_demo_reports_reach_from_the_first_joint_as_workspace_does(runs):
     r = _json(runs, "demo")
     for key in ("robot", "link", "samples", "device", "dtype", "fk_all_links",
                 "fk_end_effector", "jacobian", "manipulability", "reach_m", "mu3_linear",
                 "fraction_near_singular", "singular_tol"):
         assert key in r
-    assert r["samples"] == 2000 and r["dtype"] == "float32" and r["robot"] == "planar_3r"
-    assert r["ik"]["targets"] == 50 and r["ik"]["success_rate"] >= 0.9
-    assert r["ik"]["solves_per_s"] > 0
+    assert r["samples"] == 256 and r["dtype"] == "float32" and "ik" not in r
+    # Franka's DH table: joint 1 sits d1 = 0.333 m above the base; reach is measured there.
+    np.testing.assert_allclose(r["reach_m"]["from"], [0.0, 0.0, 0.333], atol=1e-6)
+    panda = jaxkin.robots.panda()
+    centre, _ = ws.first_joint_axis(panda, r["link"])
+    np.testing.assert_allclose(r["reach_m"]["from"], centre, atol=1e-6)
+    assert 0 < r["reach_m"]["min"] < r["reach_m"]["max"] < 1.2
+    assert runs[0]["demo"][2] == ""  # stderr is not a terminal: no progress
 
 
-def test_bench_reports_throughput(runs):
+def test_bench_reports_throughput_per_batch_and_writes_json(runs):
     r = _json(runs, "bench")
-    assert set(r["results"]) == {"fk_all_links", "fk_end_effector", "jacobian"}
-    for v in r["results"].values():
-        assert v["batch"] == 256 and v["per_s"] > 0 and v["seconds"] > 0
+    _, tmp, _ = runs
+    names = {(v["name"], v["batch"]) for v in r["results"]}
+    assert names == {(n, b) for n in ("fk_all_links", "fk_end_effector", "jacobian")
+                     for b in (64, 256)}
+    for v in r["results"]:
+        assert v["per_s"] > 0 and v["seconds"] > 0 and v["compile_s"] >= 0
+    assert json.loads((tmp / "bench.json").read_text()) == r
 
 
 def test_errors_are_one_line_without_traceback(runs):
@@ -144,6 +187,35 @@ def test_errors_are_one_line_without_traceback(runs):
     assert rc == 2 and stdout == ""
     assert len(stderr.strip().splitlines()) == 1 and "Traceback" not in stderr
     assert "missing.urdf" in stderr and "does not exist" in stderr
+    rc, stdout, stderr = runs[0]["error_json"]
+    assert rc == 2 and stderr == ""
+    err = json.loads(stdout)
+    assert err["command"] == "fk" and "does not exist" in err["error"]
+
+
+def test_json_floats_carry_no_float32_noise(runs):
+    """Every float in float32 output is the shortest decimal that reads back as its float32."""
+    r = _json(runs, "fk")
+
+    def floats(x):
+        if isinstance(x, dict):
+            return [f for v in x.values() for f in floats(v)]
+        if isinstance(x, list):
+            return [f for v in x for f in floats(v)]
+        return [x] if isinstance(x, float) else []
+
+    values = floats({k: r[k] for k in ("position", "quaternion_wxyz", "matrix")})
+    assert len(values) == 3 + 4 + 16
+    for v in values:
+        assert repr(v) == repr(float(str(np.float32(v)))), v
+
+
+def test_the_compilation_cache_makes_the_second_run_compile_nothing(runs):
+    before, after = runs[0]["cache_files"]
+    assert len(before) > 3 and after == before  # everything was found, nothing written
+    assert _json(runs, "ik_warm")["success"]
+    _, tmp, _ = runs
+    assert _json(runs, "ik_no_cache")["success"] and not (tmp / "unused").exists()
 
 
 # ---- in process: parsing, printing and the other error paths ------------------------------
@@ -205,3 +277,111 @@ def test_workspace_plot_without_matplotlib_fails_before_sampling(monkeypatch, ca
     assert cli.main(["workspace", "--plot", "map.png"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "pip install 'jaxkin[plot]'" in err
+
+
+# ---- the front door: help before JAX, usage, defaults, JSON errors, output checks ----------
+
+
+def test_help_and_version_do_not_import_jax():
+    code = ("import sys, time\n"
+            "t0 = time.perf_counter()\n"
+            "from jaxkin import cli\n"
+            "for argv in (['--help'], ['ik', '--help'], ['--version']):\n"
+            "    try:\n"
+            "        cli.main(argv)\n"
+            "    except SystemExit:\n"
+            "        pass\n"
+            "assert not any(m == 'jax' or m.startswith('jax.') for m in sys.modules), 'jax'\n"
+            "print(time.perf_counter() - t0, file=sys.stderr)\n")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert f"jaxkin {jaxkin.__version__}" in p.stdout and "--target" in p.stdout
+    assert float(p.stderr.strip().splitlines()[-1]) < 0.5  # measured ~0.02 s on 2 cores
+
+
+def test_jaxkin_alone_prints_usage(capsys):
+    assert cli.main([]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: jaxkin") and all(c in out for c in cli._COMMANDS)
+
+
+def test_every_option_with_a_default_shows_it_in_help():
+    parser = cli._parser()
+    sub = next(a for a in parser._actions if isinstance(a, cli.argparse._SubParsersAction))
+    assert set(sub.choices) == set(cli._COMMANDS)
+    for name, p in sub.choices.items():
+        text = p.format_help()
+        for action in p._actions:
+            d = action.default
+            if d is None or d is False or d == cli.argparse.SUPPRESS:
+                continue
+            shown = " ".join(map(str, d)) if isinstance(d, list) else str(d)
+            assert f"default: {shown}" in " ".join(text.split()), (name, action.dest)
+    assert "``" not in parser.format_help() + sub.choices["bench"].format_help()
+    assert "Panda" not in sub.choices["bench"].format_help()
+
+
+@pytest.mark.parametrize("argv", [["ik", "--target", "1", "2", "--json"],
+                                  ["fk", "--q", "1", "2", "--json"],
+                                  ["fk", "nosuchrobot", "--json"]])
+def test_json_mode_reports_errors_as_json(argv, capsys):
+    try:
+        rc = cli.main(argv)
+    except SystemExit as e:  # argparse's own errors
+        rc = e.code
+    out, err = capsys.readouterr()
+    assert rc == 2 and err == ""
+    r = json.loads(out)
+    assert r["exit_status"] == 2 and r["command"] == argv[0] and r["error"]
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["workspace", "--out", "/nonexistent/dir/m.npz"], "does not exist"),
+    (["workspace", "--out", "map.txt"], ".npz"),
+    (["workspace", "--plot", "/nonexistent/m.png"], "does not exist"),
+    (["workspace", "--plot", "map.xyz"], ".png"),
+    (["bench", "--out", "/nonexistent/b.json"], "does not exist"),
+])
+def test_output_paths_are_checked_before_any_work(argv, needle, monkeypatch, capsys):
+    def no_work(*args, **kwargs):
+        raise AssertionError("computed before checking the output path")
+
+    monkeypatch.setattr(ws, "reachability_map", no_work)
+    monkeypatch.setattr(cli, "_load_robot", no_work)
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and needle in err
+
+
+def test_continuous_angles_wrap_to_minus_pi_exclusive_pi_inclusive():
+    robot = jaxkin.load_urdf(CONTINUOUS)  # four continuous joints
+    q = np.array([-6.07, 2.0, -9.0, 7 * np.pi + 0.25])
+    w = cli._wrap_continuous(robot, q)
+    np.testing.assert_allclose(w, np.angle(np.exp(1j * q)), atol=1e-12)  # (-pi, pi]
+    edges = cli._wrap_continuous(robot, np.array([np.pi, -np.pi, 3 * np.pi, 0.0]))
+    np.testing.assert_allclose(edges, [np.pi, np.pi, np.pi, 0.0], atol=1e-12)
+    panda = jaxkin.robots.panda()  # no continuous joints: nothing changes
+    q7 = np.linspace(-2.5, 2.5, 7)
+    assert np.array_equal(cli._wrap_continuous(panda, q7), q7)
+
+
+def test_quaternion_matches_scipy_on_every_branch():
+    rng = np.random.default_rng(3)
+    Rs = list(Rotation.random(50, random_state=4).as_matrix())
+    Rs += [Rotation.from_rotvec(np.pi * a).as_matrix() for a in np.eye(3)]  # w = 0 cases
+    for R in Rs + [np.eye(3)]:
+        q = cli._quat_wxyz(R)
+        assert q[0] >= 0 and abs(np.linalg.norm(q) - 1) < 1e-12
+        _same_quat(q, _quat_wxyz(R), 1e-12)
+    del rng
+
+
+def test_progress_shows_with_flag_and_hides_with_quiet(capsys):
+    argv = ["workspace", "planar_3r", "--samples", "3000", "--chunk-size", "1000",
+            "--voxel-size", "0.5", "--json"]
+    assert cli.main([*argv, "--progress"]) == 0
+    err = capsys.readouterr().err
+    assert "workspace planar_3r:link3" in err
+    assert cli.main([*argv, "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
