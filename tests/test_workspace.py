@@ -187,3 +187,36 @@ def test_capability_index_of_planar_3r_matches_closed_form():
     radius = ws.dexterous_radius(m)  # nearest reached voxel centre that is not dexterous
     assert r[reached & (hi < 1)].min() >= radius >= r[reached & (lo < 1)].min() - 1e-12
     assert abs(radius - (l1 + l2 - l3)) < m.voxel_size * np.sqrt(2)
+
+
+# ---- volume: a Cartesian (PPP) robot fills a known box uniformly ---------------------------
+
+
+def _cartesian(a=0.4, b=0.3, c=0.2):
+    from jaxkin.model.robot import RobotBuilder
+
+    rb = RobotBuilder("ppp")
+    for name, axis, top, parent, child in (("x", (1, 0, 0), a, "base", "s1"),
+                                           ("y", (0, 1, 0), b, "s1", "s2"),
+                                           ("z", (0, 0, 1), c, "s2", "tool")):
+        rb.add_joint(name, "prismatic", parent, child, axis=axis, lower=0.0, upper=top)
+    return rb.build()
+
+
+def test_volume_of_a_box_workspace():
+    """Joint space maps onto the box [0, .4] x [0, .3] x [0, .2] (0.024 m^3, 8 x 6 x 4 voxels
+    of 5 cm, each hit with probability 1/192): few samples miss voxels, Chao1 finds them."""
+    robot = _cartesian()
+    box = ((0.0, 0.0, 0.0), (0.4, 0.3, 0.2))
+    dense = ws.reachability_map(robot, "tool", samples=20_000, voxel_size=0.05, bounds=box,
+                                key=1, chunk_size=4096)
+    v = ws.volume(dense)
+    assert dense.shape == (8, 6, 4) and v.voxels == 192 and v.singletons == 0
+    assert v.observed_m3 == pytest.approx(0.024) and v.estimate_m3 == pytest.approx(0.024)
+    assert v.shell_m3 == pytest.approx((192 - 6 * 4 * 2) * 0.05**3)  # all but the 6x4x2 core
+    # 300 samples miss (1 - 1/192)^300 ~ 21% of the voxels; Chao1 recovers most of them.
+    thin = ws.volume(ws.reachability_map(robot, "tool", samples=300, voxel_size=0.05,
+                                         bounds=box, key=2))
+    assert thin.observed_m3 < 0.9 * 0.024
+    assert abs(thin.estimate_m3 - 0.024) < abs(thin.observed_m3 - 0.024)
+    assert abs(thin.estimate_m3 - 0.024) < 3 * thin.standard_error_m3 + 0.05**3
