@@ -15,7 +15,7 @@ then integrated (explicit Euler) with `lax.scan`. The Panda has 7 joints and the
 rows, so the null-space term keeps the joints away from their limits without disturbing the
 tracking.
 
-Run ``python examples/resolved_rate.py`` (``--steps 200`` for a quick run). It prints the
+Run ``python examples/resolved_rate.py`` (``--small`` for a quick run: 100 steps). It prints the
 largest position and orientation tracking errors and checks every joint stayed inside its
 limits. CPU, a few seconds, no network.
 """
@@ -94,7 +94,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--alpha", type=float, default=0.5,
                         help="fraction of the pose error corrected per step (gain K = alpha/dt)")
     parser.add_argument("--k-null", type=float, default=1.0, help="joint-centring gain (1/s)")
+    parser.add_argument("--small", action="store_true", help="100 steps (what the tests run)")
     args = parser.parse_args(argv)
+    if args.small:
+        args.steps = 100
 
     dtype = jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32
     robot = jaxkin.robots.panda(dtype=dtype)

@@ -18,6 +18,7 @@ if both workers passed. Usage::
 
     python examples/two_process.py                    # launcher: two processes, loopback
     python examples/two_process.py --batch 64 --robot ur5
+    python examples/two_process.py --small            # 8 UR5 configurations (the tests' size)
     python examples/two_process.py --process-id 0 --port 12345   # one worker (by hand)
 
 On real hosts, run the worker part on each host with the same coordinator address, and
@@ -51,7 +52,11 @@ def _parse(argv):
     p.add_argument("--batch", type=int, default=16, help="global batch size")
     p.add_argument("--robot", default="panda", help="a bundled robot (jaxkin.robots)")
     p.add_argument("--timeout", type=float, default=240.0, help="launcher timeout, seconds")
-    return p.parse_args(argv)
+    p.add_argument("--small", action="store_true", help="--batch 8 --robot ur5")
+    args = p.parse_args(argv)
+    if args.small:
+        args.batch, args.robot = 8, "ur5"
+    return args
 
 
 def worker(args) -> dict:

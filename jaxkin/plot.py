@@ -21,9 +21,32 @@ from jaxkin.kinematics.jacobian import jacobian
 from jaxkin.model.robot import Robot
 
 __all__ = ["robot", "workspace", "reachability_slice", "manipulability_ellipsoid",
-           "require_matplotlib"]
+           "quantity_label", "require_matplotlib"]
 
 _QUANTITIES = ("counts", "manipulability_mean", "manipulability_max", "capability")
+_UNITS = {"linear": "(m/rad)^3", "angular": "rad/rad, dimensionless", "full": "mixed units"}
+
+
+def _default_quantity(rmap) -> str:
+    """A property of the robot: capability if the map has it, else the best manipulability."""
+    return "capability" if rmap.capability is not None else "manipulability_max"
+
+
+def quantity_label(rmap, quantity: str) -> str:
+    """Colour-bar label of a map quantity: what is measured, over what, and its unit.
+
+    Manipulability is Yoshikawa's mu3 = sqrt(det(J J^T)) of the map's Jacobian part (for the
+    linear part of an arm with at least 3 revolute joints its unit is (m/rad)^3; with fewer
+    joints the exponent is the number of joints).
+    """
+    part = rmap.measure.split("_", 1)[1] if "_" in rmap.measure else rmap.measure
+    if quantity == "capability":
+        return (f"capability: fraction of {rmap.num_orientations} orientations "
+                "reached by IK [0-1]")
+    if quantity in ("manipulability_mean", "manipulability_max"):
+        stat = "mean" if quantity.endswith("mean") else "max"
+        return f"{stat} manipulability mu3 ({part} part) [{_UNITS.get(part, '?')}]"
+    return "samples per voxel (sampling density, not a robot property)"
 
 
 def require_matplotlib():
@@ -143,9 +166,13 @@ def robot(
     for p, a in arrows:
         ax.quiver(*p, *(L * a), color="tab:red", linewidth=1.5, arrow_length_ratio=0.3)
     ax.scatter(*O[0], color="k", s=40, marker="s")
-    if label_links:
+    if label_links:  # frames at one point (flange, hand, tcp) share one label
+        groups: dict[tuple, list[str]] = {}
         for name, p in zip(rob.link_names, O, strict=True):
-            ax.text(*p, name, fontsize=7)
+            groups.setdefault(tuple(np.round(p / (1e-3 * extent)).astype(int)), []).append(name)
+        for names in groups.values():
+            p = O[rob.link_names.index(names[0])]
+            ax.text(*p, ", ".join(names), fontsize=7)
     _equal_3d(ax, np.concatenate([pts, pts + L, pts - L]))
     ax.set_title(rob.name if title is None else title)
     return _finish(fig, path)
@@ -168,7 +195,9 @@ def workspace(
     Args:
         points: (N, 3) positions, or a ReachabilityMap (its reached voxel centres, coloured
             by count unless `values` is given).
-        values: (N,) optional colours (e.g. manipulability).
+        values: (N,) optional colours (e.g. manipulability). For a map, the default colour is
+            its capability index if it has one, else the voxel's best manipulability.
+        colorbar_label: what `values` are, with units.
         max_points: draw at most this many (an even subsample), to keep rendering fast.
         ax, title, path, figsize, dpi: as in `robot`.
     Returns:
@@ -181,7 +210,9 @@ def workspace(
         mask = rmap.reachable
         P = rmap.voxel_centres()[mask]
         if values is None:
-            values, colorbar_label = rmap.counts[mask], colorbar_label or "samples per voxel"
+            quantity = _default_quantity(rmap)
+            values = np.asarray(getattr(rmap, quantity))[mask]
+            colorbar_label = colorbar_label or quantity_label(rmap, quantity)
         title = f"{rmap.robot}:{rmap.link} reachable voxels" if title == "workspace" else title
     else:
         P = np.asarray(points, np.float64)
@@ -199,8 +230,8 @@ def workspace(
     ax = _axes3d(fig, ax)
     sc = ax.scatter(*P.T, c=v, s=2, cmap="viridis" if v is not None else None, alpha=0.6,
                     depthshade=False)
-    if v is not None:
-        fig.colorbar(sc, ax=ax, shrink=0.6, label=colorbar_label)
+    if v is not None:  # pad: keep the colour bar clear of the z axis label
+        fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.12, label=colorbar_label)
     _equal_3d(ax, P)
     ax.set_title(title)
     return _finish(fig, path)
@@ -211,7 +242,7 @@ def reachability_slice(
     *,
     axis: str = "z",
     value: float | None = None,
-    quantity: str = "counts",
+    quantity: str | None = None,
     ax=None,
     path: str | Path | None = None,
     figsize=(6.0, 5.0),
@@ -223,7 +254,9 @@ def reachability_slice(
         rmap: a `jaxkin.workspace.ReachabilityMap`.
         axis: "x", "y" or "z": the slice is normal to this axis.
         value: coordinate of the slice in metres (default: the layer with the most samples).
-        quantity: "counts", "manipulability_mean", "manipulability_max" or "capability".
+        quantity: "capability", "manipulability_max", "manipulability_mean" or "counts"
+            (default: capability if the map has it, else manipulability_max; counts are a
+            sampling density, not a property of the robot).
         ax: an existing 2D Axes, else a new figure.
         path, figsize, dpi: as in `robot`.
     Returns:
@@ -231,6 +264,7 @@ def reachability_slice(
     """
     if axis not in ("x", "y", "z"):
         raise ValueError(f"axis: expected 'x', 'y' or 'z', got {axis!r}")
+    quantity = _default_quantity(rmap) if quantity is None else quantity
     if quantity not in _QUANTITIES:
         raise ValueError(f"quantity: expected one of {_QUANTITIES}, got {quantity!r}")
     data = getattr(rmap, quantity)
@@ -257,7 +291,7 @@ def reachability_slice(
         ax = fig.add_subplot()
     im = ax.imshow(layer.T, origin="lower", extent=extent, cmap="viridis", aspect="equal",
                    interpolation="nearest")
-    fig.colorbar(im, ax=ax, label=quantity.replace("_", " "))
+    fig.colorbar(im, ax=ax, label=quantity_label(rmap, quantity))
     centre = rmap.origin[d] + (k + 0.5) * rmap.voxel_size
     ax.set_title(f"{rmap.robot}:{rmap.link}, {axis} = {centre:.3f} m")
     ax.set_xlabel(f"{'xyz'[u]} [m]")

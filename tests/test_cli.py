@@ -77,7 +77,8 @@ def runs(tmp_path_factory):
         return p.returncode, stdout, stderr
 
     procs = {k: start(argv) for k, argv in commands.items()}
-    procs["ik_no_cache"] = start(ik, JAXKIN_NO_CACHE="1", JAXKIN_CACHE_DIR=str(tmp / "unused"))
+    procs["fk_no_cache"] = start(["fk", "ur5", "--json"], JAXKIN_NO_CACHE="1",
+                                 JAXKIN_CACHE_DIR=str(tmp / "unused"))
     out = {k: finish(p) for k, p in procs.items()}
     # The same IK again: every program it needs is in the cache now, so nothing is written.
     before = sorted(os.listdir(tmp / "cache"))
@@ -215,7 +216,7 @@ def test_the_compilation_cache_makes_the_second_run_compile_nothing(runs):
     assert len(before) > 3 and after == before  # everything was found, nothing written
     assert _json(runs, "ik_warm")["success"]
     _, tmp, _ = runs
-    assert _json(runs, "ik_no_cache")["success"] and not (tmp / "unused").exists()
+    assert _json(runs, "fk_no_cache")["robot"] == "ur5" and not (tmp / "unused").exists()
 
 
 # ---- in process: parsing, printing and the other error paths ------------------------------

@@ -16,7 +16,7 @@ def _load():
 
 
 def test_resolved_rate_tracks_circle_within_limits(capsys):
-    summary = _load().main(["--steps", "100"])
+    summary = _load().main(["--small"])
     out = capsys.readouterr().out
     assert "max position tracking error" in out and "joint limits respected: True" in out
     assert summary["steps"] == 100 and summary["dtype"] == "float64"

@@ -57,8 +57,13 @@ def test_slice_picks_the_layer_and_checks_its_arguments(planar_map):
     fig = plot.reachability_slice(planar_map, axis="z", value=0.0)
     image = fig.axes[0].images[0].get_array()
     k = int(np.floor(-planar_map.origin[2] / planar_map.voxel_size))
-    np.testing.assert_array_equal(image.T.filled(0), planar_map.counts[:, :, k])
+    # Coloured by a property of the robot (its best manipulability), not by sample counts.
+    np.testing.assert_array_equal(image.T.filled(0), planar_map.manipulability_max[:, :, k])
     np.testing.assert_array_equal(image.mask.T, planar_map.counts[:, :, k] == 0)
+    label = fig.axes[1].get_ylabel()
+    assert "max manipulability mu3 (linear part)" in label and "(m/rad)^3" in label
+    fig = plot.reachability_slice(planar_map, axis="z", value=0.0, quantity="counts")
+    assert "not a robot property" in fig.axes[1].get_ylabel()
     with pytest.raises(ValueError, match="outside the grid"):
         plot.reachability_slice(planar_map, axis="z", value=10.0)
     with pytest.raises(ValueError, match="capability"):
@@ -95,3 +100,14 @@ def test_stick_figure_geometry_matches_fk_and_the_space_jacobian():
     starts = [tuple(np.round(a, 9)) for a, _ in segments]
     for _, b in segments:
         assert tuple(np.round(b, 9)) in starts or np.min(np.linalg.norm(O - b, axis=1)) < 1e-12
+
+
+def test_coincident_frames_share_one_label():
+    panda = jaxkin.robots.panda()  # link8 (flange) and hand sit at one point, as do 1 and 2
+    fig = plot.robot(panda, jnp.zeros(7), label_links=True, figsize=(3, 3), dpi=40)
+    texts = [t.get_text() for t in fig.axes[0].texts]
+    names = [n for t in texts for n in t.split(", ")]
+    assert sorted(names) == sorted(panda.link_names)  # every link named exactly once
+    assert "panda_link8, panda_hand" in texts
+    positions = [tuple(np.round(t.get_position_3d(), 6)) for t in fig.axes[0].texts]
+    assert len(set(positions)) == len(positions)  # no two labels on one spot

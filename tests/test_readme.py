@@ -1,7 +1,16 @@
-"""The README's promises: its two set-up commands, CI running the same test command, its tour."""
+"""The README's promises: its set-up commands, CI running the same test command, its tour,
+every command of its command-line section, and `--small` for every example it lists."""
 
+import importlib.util
+import json
+import os
 import pathlib
 import re
+import shlex
+import subprocess
+import sys
+
+import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -28,3 +37,66 @@ def test_tour_runs():
     exec(compile(code, "README.md", "exec"), namespace)
     assert namespace["Ts"].shape[-2:] == (4, 4)
     assert namespace["J"].shape == (4096, 6, namespace["robot"].num_joints)
+
+
+# ---- the command-line block: every command runs, at a tiny size ---------------------------
+
+# Appended to the README's own arguments (argparse keeps the last value): same code paths,
+# seconds instead of minutes.
+_TINY = {
+    "workspace": ["--samples", "1500", "--voxel-size", "0.4"],
+    "demo": ["--samples", "256", "--ik-samples", "8"],
+    "bench": ["--batch", "32", "64", "--ik-batch", "0", "--repeats", "1"],
+}
+
+
+def _cli_block() -> list[list[str]]:
+    blocks = re.findall(r"```bash\n(.*?)```", README, re.S)
+    block = next(b for b in blocks if "jaxkin info" in b)
+    return [shlex.split(line.split("#")[0]) for line in block.strip().splitlines()]
+
+
+def test_every_cli_command_of_the_readme_runs(tmp_path):
+    commands = _cli_block()
+    assert {c[1] for c in commands} == {"info", "fk", "ik", "workspace", "demo", "bench"}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
+           "JAXKIN_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("JAX_ENABLE_X64", None)
+    procs = []
+    for argv in commands:
+        assert argv[0] == "jaxkin"
+        full = [sys.executable, "-m", "jaxkin", *argv[1:], *_TINY.get(argv[1], []), "--json"]
+        procs.append((argv, subprocess.Popen(full, cwd=tmp_path, env=env, text=True,
+                                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)))
+    results = {}
+    for argv, p in procs:
+        out, err = p.communicate(timeout=600)
+        assert p.returncode == 0, (argv, err)
+        results[" ".join(argv)] = json.loads(out)
+    assert all(r.get("robot") for r in results.values())
+    for name in ("map.npz", "map.png", "bench.json"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    (ik,) = (r for k, r in results.items() if k.startswith("jaxkin ik"))
+    assert ik["success"] and ik["position_error"] < 1e-5
+    (cap,) = (r for r in results.values() if "capability" in r)
+    assert cap["capability"]["orientations"] == 8
+    # The figure script named in the same section reads what `bench --out` wrote.
+    pytest.importorskip("matplotlib")
+    plot = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "plot_bench.py"),
+                           "bench.json", "bench.png"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert plot.returncode == 0, plot.stderr
+    assert (tmp_path / "bench.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_every_example_in_the_readme_accepts_small(capsys):
+    names = re.findall(r"\| `examples/(\w+)\.py` \|", README)
+    assert len(names) == len(list((ROOT / "examples").glob("*.py"))) == 8
+    for name in names:
+        spec = importlib.util.spec_from_file_location(f"readme_{name}", ROOT / "examples" /
+                                                      f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        with pytest.raises(SystemExit) as e:
+            module.main(["--small", "--help"])
+        assert e.value.code == 0 and "--small" in capsys.readouterr().out, name

@@ -207,7 +207,7 @@ def test_pad_batch_repeats_the_last_row():
 
 def test_two_process_example_runs():
     cmd = [sys.executable, str(ROOT / "examples" / "two_process.py"),
-           "--batch", "8", "--robot", "ur5", "--timeout", "300"]
+           "--small", "--timeout", "300"]
     proc = subprocess.run(cmd, cwd=ROOT, text=True, capture_output=True, timeout=360)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     results = [json.loads(ln[len("RESULT "):]) for ln in proc.stdout.splitlines()
