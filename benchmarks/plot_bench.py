@@ -54,7 +54,7 @@ def figure(bench: dict):
     ax_tp.set_ylabel("per second (best call, compile excluded)")
     ax_tp.set_title("throughput vs batch")
     ax_tp.grid(True, which="both", alpha=0.3)
-    ax_tp.legend(loc="lower right")
+    ax_tp.legend(loc="best")
     fig.suptitle(f"jaxkin {bench.get('jaxkin', '?')} bench: {bench['robot']} -> {bench['link']}"
                  f", {bench['dtype']} on {bench['device']} (JAX {bench.get('jax', '?')})")
     return fig

@@ -324,10 +324,12 @@ def _print_info(r: dict) -> None:
         print("bundled robots: " + ", ".join(r["robots"]))
         return
     g = r["grubler"]
-    fixed = r["num_tree_joints"] - r["num_joints"]
-    print(f"{r['robot']}: {r['num_links']} links, {r['num_joints']} joint coordinates "
-          f"(q has {r['num_joints']} values; the tree has {r['num_tree_joints']} joints, "
-          f"{fixed} fixed or mimic or multi-DOF); root {r['root']}, "
+    fixed = sum(j["kind"] == "fixed" for j in r["joints"])
+    mimic = sum(j["mimic"] is not None for j in r["joints"])
+    other = [f"{fixed} fixed"] * bool(fixed) + [f"{mimic} mimic"] * bool(mimic)
+    print(f"{r['robot']}: {r['num_links']} links, {r['num_joints']} joint coordinates (q), "
+          f"{r['num_tree_joints']} joints in the tree"
+          f"{' (' + ', '.join(other) + ')' if other else ''}; root {r['root']}, "
           f"end effector {r['end_effector'] or '(none registered)'}")
     print(f"DOF by Grübler: m (N - 1 - J) + sum f = {g['m']} ({g['N']} - 1 - {g['J']}) + "
           f"{g['sum_f']} = {g['dof']}")
@@ -895,10 +897,14 @@ def main(argv: list[str] | None = None) -> int:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         _report_error(args.command, msg, args.json)
         return 2
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        show(result)
+    try:
+        if args.json:
+            print(json.dumps(result, indent=2))
+        else:
+            show(result)
+        sys.stdout.flush()
+    except BrokenPipeError:  # `jaxkin info | head`: the reader has gone, not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     if args.command == "ik" and not result["success"]:
         return 1
     return 0
