@@ -50,14 +50,13 @@ def runs(tmp_path_factory):
           "--json"]
     commands = {
         "info": ["info", "--json"],
-        "info_ur5": ["info", "ur5", "--json"],
         "fk": ["fk", "panda", "--q", *map(str, Q), "--link", "panda_link8", "--json"],
         "ik": ik,
         "workspace": ["workspace", "planar_3r", "--samples", "5000", "--voxel-size", "0.25",
                       "--seed", "4", "--out", str(tmp / "map.npz"), "--plot",
                       str(tmp / "map.png"), "--json", "--progress"],
         "demo": ["demo", "panda", "--samples", "256", "--ik-samples", "0", "--json"],
-        "bench": ["bench", "planar_3r", "--batch", "64", "256", "--ik-batch", "0",
+        "bench": ["bench", "planar_3r", "--batch", "64", "256", "--ik-batch", "16",
                   "--repeats", "2", "--json", "--out", str(tmp / "bench.json")],
         "error": ["fk", str(tmp / "missing.urdf")],
         "error_json": ["fk", str(tmp / "missing.urdf"), "--json"],
@@ -116,12 +115,6 @@ def test_fk_equals_link_pose(runs):
     _same_quat(r["quaternion_wxyz"], _quat_wxyz(T[:3, :3]), 1e-5)
 
 
-def test_info_num_joints_is_the_robots(runs):
-    r = _json(runs, "info_ur5")
-    assert r["num_joints"] == jaxkin.robots.ur5().num_joints == 6  # MR Example 4.5: 6R
-    assert r["num_tree_joints"] == 7 and len(r["joints"]) == 7  # and the fixed ee joint
-
-
 def test_ik_reaches_the_target_with_continuous_angles_wrapped(runs):
     r = _json(runs, "ik")
     _, _, T_ik = runs
@@ -177,9 +170,15 @@ def test_bench_reports_throughput_per_batch_and_writes_json(runs):
     _, tmp, _ = runs
     names = {(v["name"], v["batch"]) for v in r["results"]}
     assert names == {(n, b) for n in ("fk_all_links", "fk_end_effector", "jacobian")
-                     for b in (64, 256)}
+                     for b in (64, 256)} | {("ik", 16)}
     for v in r["results"]:
         assert v["per_s"] > 0 and v["seconds"] > 0 and v["compile_s"] >= 0
+    (ik,) = (v for v in r["results"] if v["name"] == "ik")
+    assert ik["success_rate"] >= 0.9  # FK poses of random configurations: all reachable
+    curve = ik["success_vs_tolerance"]
+    fractions = [t["fraction"] for t in curve]
+    assert fractions == sorted(fractions) and fractions[-1] >= ik["success_rate"]
+    assert [t["pos_tol_m"] for t in curve] == sorted(t["pos_tol_m"] for t in curve)
     assert json.loads((tmp / "bench.json").read_text()) == r
 
 

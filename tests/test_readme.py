@@ -3,12 +3,9 @@ every command of its command-line section, and `--small` for every example it li
 
 import importlib.util
 import json
-import os
 import pathlib
 import re
 import shlex
-import subprocess
-import sys
 
 import pytest
 
@@ -45,7 +42,7 @@ def test_tour_runs():
 # seconds instead of minutes.
 _TINY = {
     "workspace": ["--samples", "1500", "--voxel-size", "0.4"],
-    "demo": ["--samples", "256", "--ik-samples", "8"],
+    "demo": ["--samples", "256", "--ik-samples", "0"],  # its IK: test_cli's bench
     "bench": ["--batch", "32", "64", "--ik-batch", "0", "--repeats", "1"],
 }
 
@@ -56,36 +53,38 @@ def _cli_block() -> list[list[str]]:
     return [shlex.split(line.split("#")[0]) for line in block.strip().splitlines()]
 
 
-def test_every_cli_command_of_the_readme_runs(tmp_path):
+def test_every_cli_command_of_the_readme_runs(tmp_path, monkeypatch, capsys):
+    """In this process, one after another: programs the commands share compile once."""
+    from jaxkin import cli
+
     commands = _cli_block()
     assert {c[1] for c in commands} == {"info", "fk", "ik", "workspace", "demo", "bench"}
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
-           "JAXKIN_CACHE_DIR": str(tmp_path / "cache")}
-    env.pop("JAX_ENABLE_X64", None)
-    procs = []
+    monkeypatch.chdir(tmp_path)  # the commands' output files land here
+    monkeypatch.setenv("JAXKIN_NO_CACHE", "1")  # leave this process's JAX config alone
+    results = {}
     for argv in commands:
         assert argv[0] == "jaxkin"
-        full = [sys.executable, "-m", "jaxkin", *argv[1:], *_TINY.get(argv[1], []), "--json"]
-        procs.append((argv, subprocess.Popen(full, cwd=tmp_path, env=env, text=True,
-                                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)))
-    results = {}
-    for argv, p in procs:
-        out, err = p.communicate(timeout=600)
-        assert p.returncode == 0, (argv, err)
+        rc = cli.main([*argv[1:], *_TINY.get(argv[1], []), "--json"])
+        out, err = capsys.readouterr()
+        assert rc == 0, (argv, err)
         results[" ".join(argv)] = json.loads(out)
     assert all(r.get("robot") for r in results.values())
     for name in ("map.npz", "map.png", "bench.json"):
         assert (tmp_path / name).stat().st_size > 0, name
     (ik,) = (r for k, r in results.items() if k.startswith("jaxkin ik"))
     assert ik["success"] and ik["position_error"] < 1e-5
-    (cap,) = (r for r in results.values() if "capability" in r)
-    assert cap["capability"]["orientations"] == 8
+    (info,) = (r for k, r in results.items() if k == "jaxkin info ur5")
+    assert info["num_joints"] == 6  # UR5: six revolute joints (MR Example 4.5)...
+    assert info["num_tree_joints"] == 7  # ...and the fixed joint of its "ee" frame
+    (demo,) = (r for k, r in results.items() if k.startswith("jaxkin demo"))
+    assert demo["samples"] == 256 and demo["reach_m"]["max"] > 0
     # The figure script named in the same section reads what `bench --out` wrote.
     pytest.importorskip("matplotlib")
-    plot = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "plot_bench.py"),
-                           "bench.json", "bench.png"], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert plot.returncode == 0, plot.stderr
+    spec = importlib.util.spec_from_file_location("plot_bench", ROOT / "benchmarks" /
+                                                  "plot_bench.py")
+    plot_bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(plot_bench)
+    assert plot_bench.main(["bench.json", "bench.png"]) == 0
     assert (tmp_path / "bench.png").read_bytes()[:4] == b"\x89PNG"
 
 
