@@ -363,7 +363,7 @@ def main() -> None:
             r["jaxkin closed form vs this"] = rb.speedup(
                 closed.get((r["frame"], r["B"])), r["us/call"]
             )
-    order = {"space": 0, "world_aligned": 1}
+    order = {"space": 0, "body": 1, "world_aligned": 2}
     rows.sort(key=lambda r: (order[r["frame"]], r["B"]))
     print(
         "us/call = median time of one batched call of B configs (best us: fastest repeat); "
