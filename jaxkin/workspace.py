@@ -264,13 +264,15 @@ def _init_state(shape, n_bins: int, dtype) -> dict:
     }
 
 
-@functools.partial(jax.jit, static_argnames=("link", "chunk", "shape", "part", "bins"))
+@functools.partial(jax.jit, static_argnames=("link", "chunk", "shape", "part", "bins", "keep"))
 def _accumulate(robot, key, start, num_valid, state, origin, voxel_size, centre, axis_point,
-                axis, *, link, chunk, shape, part, bins):
+                axis, *, link, chunk, shape, part, bins, keep=None):
     """Draw one chunk of samples and add it to the accumulators (all on the device)."""
     dtype = robot.dtype
     q = sample_configurations(robot, key, chunk, start=start)
     valid = jnp.arange(chunk) < num_valid
+    if keep is not None:  # caller's filter, e.g. jaxkin.collision.collision_free
+        valid = valid & keep(robot, q)
     p = link_pose(robot, q, link)[:, :3, 3]
     mu = _volume(jacobian(robot, q, link, "world_aligned"), part)
 
@@ -340,6 +342,7 @@ def reachability_map(
     direction_bins: tuple[int, int] = (15, 32),
     centre=None,
     progress: bool = False,
+    valid=None,
 ) -> ReachabilityMap:
     """Voxel reachability map of a link from `samples` uniformly drawn configurations.
 
@@ -363,6 +366,10 @@ def reachability_map(
         centre: (3,) point the reach is measured from (default: origin of the first joint).
         progress: show a tqdm progress bar (needs the optional ``tqdm``; silently none
             without it).
+        valid: optional filter ``valid(robot, q) -> (chunk,) bool`` (hashable, traced under
+            jit): only samples it accepts are counted, e.g.
+            ``jaxkin.collision.collision_free(geom, obstacles)`` for a collision-free map;
+            ``samples`` still counts every draw.
     Returns:
         The `ReachabilityMap`.
     Raises:
@@ -407,7 +414,7 @@ def reachability_map(
     vs = jnp.asarray(voxel_size, dtype)
     geometry = (jnp.asarray(c, dtype), jnp.asarray(axis_point, dtype), jnp.asarray(axis, dtype))
     bar = _progress(samples, progress, f"workspace {robot.name}:{link}")
-    kw = dict(link=link, chunk=chunk, shape=shape, part=part, bins=(n_el, n_az))
+    kw = dict(link=link, chunk=chunk, shape=shape, part=part, bins=(n_el, n_az), keep=valid)
     for start in range(0, samples, chunk):
         n_valid = min(chunk, samples - start)
         state = _accumulate(robot, jkey, start, n_valid, state, origin, vs, *geometry, **kw)
