@@ -12,6 +12,7 @@ Import the Lie-group modules as namespaces (``from jaxkin import so3, se3``): th
 share names (``so3.exp``, ``se3.exp``).
 """
 
+from jaxkin import collision as collision
 from jaxkin import distributed as distributed
 from jaxkin import plot as plot
 from jaxkin import robots as robots

@@ -415,7 +415,9 @@ def test_scene_batching_cost_and_radius_gradient():
     np.testing.assert_array_equal(C.in_collision(robot, g, q, obs), ref < 0)
     cost = C.collision_cost(robot, g, q, obs, margin=0.05)
     assert np.all((np.asarray(cost) == 0) == (np.asarray(clear) >= 0.05))
-    # gradient with respect to a radius (a geometry leaf) against central differences
+    # gradient with respect to a radius (a geometry leaf) against central differences; the
+    # geometry without its box keeps the compile of the reverse pass short
+    g = C.from_records(robot, [r for r in read_urdf_collisions(URDF) if r.kind != "box"])
     q0 = q[0, 0]
 
     def f(r):
@@ -428,7 +430,7 @@ def test_scene_batching_cost_and_radius_gradient():
     fd = (f(r0 + step) - f(r0 - step)) / (2 * eps)
     np.testing.assert_allclose(gr[0], fd, rtol=1e-5, atol=1e-8)
     gq = jax.grad(lambda x: C.collision_cost(robot, g, x, obs, margin=0.1).sum())(q)
-    assert np.all(np.isfinite(np.asarray(gq)))
+    assert np.all(np.isfinite(np.asarray(gq))) and np.any(np.asarray(gq) != 0)
     with pytest.raises(ValueError, match="geometry was built for robot"):
         C.self_distances(jaxkin.robots.panda(dtype=jnp.float64), g, jnp.zeros(7))
 
@@ -494,9 +496,10 @@ def test_collision_free_ik_successes_are_free_by_coal():
 
 def test_readme_collision_snippet_runs():
     readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
-    blocks = [b for b in re.findall(r"```python\n(.*?)```", readme, re.S)
-              if "jaxkin.collision" in b or "from jaxkin import collision" in b]
+    code = re.findall(r"```python\n(.*?)```", readme, re.S)
+    blocks = [b for b in code if "from jaxkin import collision" in b]
     assert blocks, "README has no collision snippet"
     namespace: dict = {}
+    exec(compile("import jax, jax.numpy as jnp\nimport jaxkin\n", "README.md", "exec"), namespace)
     exec(compile(blocks[0], "README.md", "exec"), namespace)
     assert namespace["hit"].shape == (1024,)

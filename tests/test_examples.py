@@ -134,3 +134,51 @@ def test_workspace_map_respects_the_reach_bound_and_plots(tmp_path):
         assert len(s["figures"]) == 2
         for path in s["figures"]:
             assert Path(path).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_collision_ik_solutions_are_free_and_board_targets_fail(capsys, tmp_path):
+    pytest.importorskip("coal")
+    s = _load("collision_ik").main(["--small", "--out", str(tmp_path / "shelf.png")])
+    assert "collision-free solutions" in capsys.readouterr().out
+    assert (tmp_path / "shelf.png").stat().st_size > 0
+    ok = s["success"]
+    n = s["n_targets"]
+    # the two targets inside the lower board can never be reached without touching it
+    assert s["inside_solved"] == 0 and not ok[n:].any()
+    assert s["solved"] >= n // 2
+    # independent check of every success: coal on the robot's primitive shapes vs the boxes
+    import coal
+
+    import jaxkin
+
+    req = coal.DistanceRequest()
+    geom, world, robot = s["geom"], s["world"], s["robot"]
+    for b in np.flatnonzero(ok):
+        T = np.asarray(jaxkin.forward_kinematics(robot, s["q"][b]))
+        for k, li in enumerate(geom.capsule_link):
+            a = T[li, :3, :3] @ np.asarray(geom.capsule_a[k]) + T[li, :3, 3]
+            c = T[li, :3, :3] @ np.asarray(geom.capsule_b[k]) + T[li, :3, 3]
+            axis, length = c - a, float(np.linalg.norm(c - a))
+            R = _frame_with_z(axis)
+            obj = coal.Capsule(float(geom.capsule_radius[k]), length)
+            for Tb, h in zip(np.asarray(world.box_pose), np.asarray(world.box_half), strict=True):
+                res = coal.DistanceResult()
+                d = coal.distance(obj, coal.Transform3s(R, 0.5 * (a + c)), coal.Box(*(2 * h)),
+                                  coal.Transform3s(Tb[:3, :3], Tb[:3, 3]), req, res)
+                assert d >= s["margin"] - 1e-6
+        for k, li in enumerate(geom.sphere_link):
+            c = T[li, :3, :3] @ np.asarray(geom.sphere_center[k]) + T[li, :3, 3]
+            obj = coal.Sphere(float(geom.sphere_radius[k]))
+            for Tb, h in zip(np.asarray(world.box_pose), np.asarray(world.box_half), strict=True):
+                res = coal.DistanceResult()
+                d = coal.distance(obj, coal.Transform3s(np.eye(3), c), coal.Box(*(2 * h)),
+                                  coal.Transform3s(Tb[:3, :3], Tb[:3, 3]), req, res)
+                assert d >= s["margin"] - 1e-6
+        assert s["position_error"][b] <= 1e-5
+
+
+def _frame_with_z(z):
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, [1.0, 0, 0] if abs(z[0]) < 0.9 else [0, 1.0, 0])
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
