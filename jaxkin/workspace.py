@@ -278,15 +278,13 @@ def _init_state(shape, n_bins: int, dtype) -> dict:
     }
 
 
-@functools.partial(jax.jit, static_argnames=("link", "chunk", "shape", "part", "bins", "keep"))
+@functools.partial(jax.jit, static_argnames=("link", "chunk", "shape", "part", "bins"))
 def _accumulate(robot, key, start, num_valid, state, origin, voxel_size, centre, axis_point,
-                axis, *, link, chunk, shape, part, bins, keep=None):
+                axis, *, link, chunk, shape, part, bins):
     """Draw one chunk of samples and add it to the accumulators (all on the device)."""
     dtype = robot.dtype
     q = sample_configurations(robot, key, chunk, start=start)
     valid = jnp.arange(chunk) < num_valid
-    if keep is not None:  # caller's filter, e.g. jaxkin.collision.collision_free
-        valid = valid & keep(robot, q)
     p = link_pose(robot, q, link)[:, :3, 3]
     mu = _volume(jacobian(robot, q, link, "world_aligned"), part)
 
@@ -346,7 +344,6 @@ def reachability_map(
     direction_bins: tuple[int, int] = (15, 32),
     centre=None,
     progress: bool = False,
-    valid=None,
 ) -> ReachabilityMap:
     """Voxel reachability map of a link from `samples` uniformly drawn configurations.
 
@@ -369,10 +366,6 @@ def reachability_map(
         direction_bins: (n_el, n_az) equal-area direction bins of the boundary estimate.
         centre: (3,) point the reach is measured from (default: origin of the first joint).
         progress: show a progress bar on stderr (tqdm if installed, else a text bar).
-        valid: optional filter ``valid(robot, q) -> (chunk,) bool`` (hashable, traced under
-            jit): only samples it accepts are counted, e.g.
-            ``jaxkin.collision.collision_free(geom, obstacles)`` for a collision-free map;
-            ``samples`` still counts every draw.
     Returns:
         The `ReachabilityMap`.
     Raises:
@@ -416,7 +409,7 @@ def reachability_map(
     geometry = (jnp.asarray(c, dtype), jnp.asarray(axis_point, dtype), jnp.asarray(axis, dtype))
     bar = progress_bar(samples, f"workspace {robot.name}:{link}", unit="samples",
                        enabled=progress)
-    kw = dict(link=link, chunk=chunk, shape=shape, part=part, bins=(n_el, n_az), keep=valid)
+    kw = dict(link=link, chunk=chunk, shape=shape, part=part, bins=(n_el, n_az))
     for start in range(0, samples, chunk):
         n_valid = min(chunk, samples - start)
         state = _accumulate(robot, jkey, start, n_valid, state, origin, vs, *geometry, **kw)
