@@ -477,16 +477,17 @@ def _poe_robot(M_bytes: bytes, S_bytes: bytes, n: int, body: bool, dtype: str):
     M = np.frombuffer(M_bytes, np.float64).reshape(4, 4)
     S = np.frombuffer(S_bytes, np.float64).reshape(6, n)
     try:
-        return from_poe(S.T, M, body=body, name="mr_chain", dtype=jnp.dtype(dtype))
+        with jax.ensure_compile_time_eval():  # concrete leaves even if first built under a trace
+            return from_poe(S.T, M, body=body, name="mr_chain", dtype=jnp.dtype(dtype))
     except ValueError:
         return None
 
 
 def _kernel_fk(M, screws, thetalist, body: bool):
-    """FK of a concrete chain through the kinematics kernel; None if it does not apply (traced
-    or non-screw inputs)."""
-    if any(isinstance(x, jax.core.Tracer) for x in (M, screws)):
-        return None
+    """FK of a concrete chain through the kinematics kernel, for eager calls; None if it does not
+    apply (traced or non-screw inputs)."""
+    if any(isinstance(x, jax.core.Tracer) for x in (M, screws, thetalist)):
+        return None  # inside a transformation: the explicit product traces as usual
     M_np = np.asarray(M, np.float64)
     S_np = np.asarray(screws, np.float64)
     if M_np.shape != (4, 4) or S_np.ndim != 2 or S_np.shape[0] != 6 or not S_np.shape[1]:

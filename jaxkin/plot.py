@@ -107,8 +107,7 @@ def _skeleton(rob: Robot, q) -> tuple[np.ndarray, list, list]:
         raise ValueError(f"q: expected one configuration ({rob.num_joints},), got "
                          f"{tuple(jnp.shape(q))}")
     world, frames = _frames(rob_c, qb)
-    O = np.stack([np.broadcast_to(np.asarray(world[i]), (1, 3, 4))[0, :, 3]
-                  for i in range(rob.num_links)])
+    O = np.asarray(world)[0, :, :, 3]  # (num_links, 3)
     segments, arrows = [], []
     for i in range(1, rob.num_links):
         j = rob.link_joint[i]

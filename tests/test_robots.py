@@ -52,11 +52,12 @@ def test_registry_and_end_effectors():
         robots.end_effector("ur10")
     arm = robots.panda(hand=False)
     assert arm.link_names[-1] == "panda_link8" and robots.end_effector(arm) == "panda_link8"
+    # Every Robot now carries its tip link; for a tree without one it is the deepest link of
+    # the longest chain (ties: the first in storage order).
     b = RobotBuilder("y", root="r")
     b.add_joint("a", "revolute", "r", "a")
     b.add_joint("b", "revolute", "r", "b")
-    with pytest.raises(KeyError, match="tree"):
-        robots.end_effector(b.build())
+    assert robots.end_effector(b.build()) == "a"
     assert robots.get("planar_3r", l1=2.0).name == "planar_3r"
 
 

@@ -30,6 +30,7 @@ import pytest
 import jaxkin
 from jaxkin import distributed
 from jaxkin.kinematics import fk as fk_module
+from jaxkin.kinematics import tree as tree_module
 from jaxkin.model.robot import RobotBuilder
 from tests.helpers import assert_close
 
@@ -288,10 +289,10 @@ def test_traversal_choice_and_errors():
     links = range(3)
     small = _serial_chain(6)
     big = _serial_chain(fk_module.LEVELS_MIN_JOINTS)
-    assert fk_module._choose_traversal(small, list(links), "auto") == "unrolled"
-    assert fk_module._choose_traversal(big, list(range(big.num_links)), "auto") == "levels"
+    assert tree_module.choose_traversal(small, list(links), "auto") == "unrolled"
+    assert tree_module.choose_traversal(big, list(range(big.num_links)), "auto") == "levels"
     # Only the requested links' paths count.
-    assert fk_module._choose_traversal(big, [3], "auto") == "unrolled"
+    assert tree_module.choose_traversal(big, [3], "auto") == "unrolled"
     with pytest.raises(ValueError, match="traversal"):
         jax.eval_shape(lambda q: jaxkin.forward_kinematics(small, q, traversal="scan"),
                        jnp.zeros(6))
@@ -299,5 +300,5 @@ def test_traversal_choice_and_errors():
     with pytest.raises(ValueError, match="'floating'|'free'"):
         jax.eval_shape(lambda q: jaxkin.forward_kinematics(floating, q, traversal="levels"),
                        jnp.zeros(floating.num_joints))
-    assert fk_module._choose_traversal(
+    assert tree_module.choose_traversal(
         floating, list(range(floating.num_links)), "auto") == "unrolled"

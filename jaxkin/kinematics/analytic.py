@@ -102,7 +102,7 @@ def _check_representation(representation: str) -> str:
 
 def _check_frame(frame: str) -> str:
     """"space" (omega in world coordinates) or "body"."""
-    if frame == "space":
+    if frame == "world":
         warnings.warn('frame="world" is deprecated; use "space" (or "world_aligned")',
                       DeprecationWarning, stacklevel=3)
         return "space"
