@@ -13,6 +13,7 @@ from jaxkin import workspace as workspace
 from jaxkin.cache import enable_compilation_cache as enable_compilation_cache
 from jaxkin.distributed import batch_mesh as batch_mesh
 from jaxkin.distributed import shard_batch as shard_batch
+from jaxkin.ik import closed_form as analytic  # noqa: F401 (public name `jaxkin.analytic`)
 from jaxkin.ik.closed_form import analytic_ik as analytic_ik
 from jaxkin.ik.solve import IKResult as IKResult
 from jaxkin.ik.solve import solve_ik as solve_ik
