@@ -26,9 +26,12 @@ from jaxkin.kinematics.analytic import analytic_jacobian as analytic_jacobian
 from jaxkin.kinematics.fk import forward_kinematics as forward_kinematics
 from jaxkin.kinematics.fk import link_pose as link_pose
 from jaxkin.kinematics.fk import link_poses as link_poses
+from jaxkin.kinematics.hessian import hessian as hessian
+from jaxkin.kinematics.hessian import jacobian_dot as jacobian_dot
+from jaxkin.kinematics.hessian import link_acceleration as link_acceleration
+from jaxkin.kinematics.hessian import manipulability_gradient as manipulability_gradient
 from jaxkin.kinematics.jacobian import jacobian as jacobian
 from jaxkin.kinematics.jacobian import jacobian_autodiff as jacobian_autodiff
-from jaxkin.kinematics.jacobian import jacobian_dot as jacobian_dot
 from jaxkin.kinematics.jacobian import jacobians as jacobians
 from jaxkin.kinematics.jacobian import point_jacobian as point_jacobian
 from jaxkin.lie import rotations as rotations

@@ -16,13 +16,13 @@ table's (`jaxkin.model.joints.KINDS`: a revolute joint (a, 0), a prismatic one (
 multi-DOF joints one twist per coordinate), moved to the world by the frame's adjoint.
 Columns of coordinates that do not move the link are zero; a mimic joint adds its column,
 times its multiplier, to its driver's column. Every entry point compiles itself (see
-`jaxkin.kinematics.fk`).
+`jaxkin.kinematics.fk`). Second derivatives (the Hessian, J-dot, accelerations) are in
+`jaxkin.kinematics.hessian`; `jacobian_dot` is re-exported here.
 """
 
 from __future__ import annotations
 
 import functools
-import warnings
 from collections.abc import Sequence
 
 import jax
@@ -30,6 +30,7 @@ import jax.numpy as jnp
 
 from jaxkin.kinematics import tree
 from jaxkin.kinematics.fk import link_poses, resolve_links
+from jaxkin.kinematics.hessian import jacobian_dot as jacobian_dot  # closed form, H qdot
 from jaxkin.kinematics.tree import FRAMES as FRAMES
 from jaxkin.lie import se3
 from jaxkin.model.robot import Robot
@@ -146,31 +147,3 @@ def _jacobian_autodiff(robot: Robot, q: jax.Array, links: tuple[int, ...], frame
     twists = se3.vee(dT @ se3.inverse(T)[..., None, :, :])  # (B, n, 6) spatial twists
     J = tree.change_frame(jnp.swapaxes(twists, -1, -2), T, frame)
     return J.reshape(*batch, 6, n)
-
-
-def jacobian_dot(
-    robot: Robot, q: jax.Array, link, qdot=None, frame: str = "space"
-) -> jax.Array:
-    """Time derivative dJ/dt = sum_k dJ/dq_k qdot_k, by forward-mode autodiff of `jacobian`.
-
-    Args:
-        robot: the robot.
-        q: (..., num_joints) configurations.
-        link: link name or index (None: the tip link).
-        qdot: (..., num_joints) joint velocities.
-        frame: as for `jacobian`.
-    Returns:
-        (..., 6, num_joints).
-
-    The argument order (robot, q, link, qdot) matches the rest of the API; the old order
-    (robot, q, qdot, link) is still accepted, with a DeprecationWarning, for one release.
-    """
-    if isinstance(qdot, str | int) and not isinstance(link, str | int | None):
-        warnings.warn("jacobian_dot(robot, q, qdot, link) is deprecated; pass "
-                      "jacobian_dot(robot, q, link, qdot)", DeprecationWarning, stacklevel=2)
-        link, qdot = qdot, link
-    if qdot is None:
-        raise TypeError("jacobian_dot: qdot is required")
-    q = robot.check_q(q)
-    qdot = jnp.asarray(qdot, q.dtype)
-    return jax.jvp(lambda qq: jacobian(robot, qq, link, frame), (q,), (qdot,))[1]

@@ -45,7 +45,7 @@ from jaxkin.model.robot import Robot
 __all__ = [
     "FRAMES", "TRAVERSALS", "LEVELS_MIN_JOINTS", "prepare", "check_frame", "choose_traversal",
     "needed_links", "walk", "transforms", "transforms_and_jacobians", "joint_frames",
-    "change_frame", "pad_bottom",
+    "change_frame", "pad_bottom", "frame_twist", "joint_columns", "moving_path",
 ]
 
 FRAMES = ("space", "body", "world_aligned")
@@ -251,43 +251,69 @@ def block_walk(robot: Robot, q: jax.Array, links: Sequence[int], *, frames: bool
     return (world, joint_frame) if frames else world
 
 
-def block_space_jacobians(robot: Robot, joint_frame: dict, links: Sequence[int], B: int,
-                          n: int, dtype) -> dict[int, jax.Array]:
-    """Space Jacobians (B, 6, n) per link from `block_walk(..., frames=True)` (MR eq. 5.11).
+def frame_twist(W: jax.Array, w_l, v_l, B: int, dtype) -> jax.Array:
+    """The twist (w_l, v_l) given in a frame W (B, 3, 4), in world coordinates: Ad_W (w_l, v_l).
 
-    The twist of each coordinate in its joint frame is the joint table's; with the frame's
-    rotation R and origin p it becomes the column (R w_l, R v_l + p x R w_l), times the mimic
-    multiplier, added to its driving coordinate's column for every link below the joint.
+    (R w_l, R v_l + p x R w_l), as a (B, 6) array; w_l and v_l are component vectors
+    (structural zeros skip their products).
+    """
+    R = [W[..., :, k] for k in range(3)]  # columns of the frame's rotation, (B, 3)
+    p = W[..., 3]
+
+    def rotate(x):
+        return _combine(_scaled(R[k], x[k]) for k in range(3))
+
+    w, v = rotate(w_l), rotate(v_l)
+    zero = jnp.zeros((B, 3), dtype)
+    w = zero if C.is_const(w, 0.0) else jnp.broadcast_to(w, (B, 3))
+    v = v if not C.is_const(v, 0.0) else zero
+    v = jnp.broadcast_to(v, (B, 3)) + _cross(p, w)
+    return jnp.concatenate([w, v], axis=-1)
+
+
+def joint_columns(robot: Robot, joint_frame: dict, B: int, dtype) -> dict[int, list]:
+    """Per moving joint of `block_walk(..., frames=True)`: [(coordinate, column (B, 6))].
+
+    The twist of each coordinate in its joint frame is the joint table's; `frame_twist` moves
+    it to the world, and a mimic joint's column is scaled by its multiplier and assigned to
+    its driving coordinate (MR eq. 5.11: the columns of the space Jacobian).
     """
     columns: dict[int, list] = {}
     for j, (W, vals, cs) in joint_frame.items():
         info = robot.joints[j]
-        R = [W[..., :, k] for k in range(3)]  # columns of the frame's rotation, (B, 3)
-        p = W[..., 3]
-
-        def rotate(x, R=R):
-            return _combine(_scaled(R[k], x[k]) for k in range(3))
-
         local = KINDS[info.kind].twists(params(robot, j), vals, cs, TRACED)
         coords = [info.mimic] if info.mimic >= 0 else list(info.q_index)
         cols = []
         for coord, (w_l, v_l) in zip(coords, local, strict=True):
-            w, v = rotate(w_l), rotate(v_l)
-            zero = jnp.zeros((B, 3), dtype)
-            w = zero if C.is_const(w, 0.0) else jnp.broadcast_to(w, (B, 3))
-            v = v if not C.is_const(v, 0.0) else zero
-            v = jnp.broadcast_to(v, (B, 3)) + _cross(p, w)
-            col = jnp.concatenate([w, v], axis=-1)
+            col = frame_twist(W, w_l, v_l, B, dtype)
             if info.mimic >= 0:
                 col = robot.q_scale[j] * col
             cols.append((coord, col))
         columns[j] = cols
+    return columns
+
+
+def moving_path(robot: Robot, link: int) -> list[int]:
+    """The moving joints from the root down to `link`, in that order."""
+    return [robot.link_joint[i] for i in robot.ancestors(link)
+            if robot.link_joint[i] >= 0 and robot.joints[robot.link_joint[i]].kind != "fixed"]
+
+
+def block_space_jacobians(robot: Robot, joint_frame: dict, links: Sequence[int], B: int,
+                          n: int, dtype, columns: dict | None = None) -> dict[int, jax.Array]:
+    """Space Jacobians (B, 6, n) per link from `block_walk(..., frames=True)` (MR eq. 5.11).
+
+    Every joint column (`joint_columns`, or `columns` if given) is added to its coordinate's
+    column for every link below the joint.
+    """
+    if columns is None:
+        columns = joint_columns(robot, joint_frame, B, dtype)
     out = {}
     zero = jnp.zeros((B, 6), dtype)
     for link in links:
         per_coord: dict[int, jax.Array] = {}
-        for i in robot.ancestors(link):
-            for coord, col in columns.get(robot.link_joint[i], ()):
+        for j in moving_path(robot, link):
+            for coord, col in columns.get(j, ()):
                 per_coord[coord] = per_coord[coord] + col if coord in per_coord else col
         out[link] = (jnp.stack([per_coord.get(k, zero) for k in range(n)], axis=-1) if n
                      else jnp.zeros((B, 6, 0), dtype))

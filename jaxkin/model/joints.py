@@ -94,6 +94,9 @@ class JointKind:
         twists: (P, v, cs, ops) -> per coordinate k, the twist (w, v) of (dM/dq_k) M^-1 in the
             joint frame (angular, linear; Vecs): the Jacobian column before the frame change.
         screw: for kinds the level scan supports, P -> (kw, t): M(v) = [[Rot(a, kw v), v t]].
+        constant_twists: the `twists` do not depend on the coordinate values, so the joint
+            adds no term of its own to the kinematic Hessian (`jaxkin.kinematics.hessian`
+            differentiates the others' twists by forward mode).
     """
 
     name: str
@@ -105,6 +108,7 @@ class JointKind:
     unbounded: bool = False
     angles: tuple[int, ...] = ()
     screw: Callable | None = None
+    constant_twists: bool = False
 
 
 def _so3_exp(r, ops):
@@ -268,17 +272,17 @@ def _none(P, v, cs, ops):
 
 
 KINDS: dict[str, JointKind] = {k.name: k for k in (
-    JointKind("fixed", 0, _fixed_motion, _none, screw=_fixed_screw),
+    JointKind("fixed", 0, _fixed_motion, _none, screw=_fixed_screw, constant_twists=True),
     JointKind("revolute", 1, _revolute_motion, _revolute_twists, scalar=True, angles=(0,),
-              screw=_rotation_screw),
+              screw=_rotation_screw, constant_twists=True),
     JointKind("continuous", 1, _revolute_motion, _revolute_twists, scalar=True,
-              unbounded=True, angles=(0,), screw=_rotation_screw),
+              unbounded=True, angles=(0,), screw=_rotation_screw, constant_twists=True),
     JointKind("prismatic", 1, _prismatic_motion, _prismatic_twists, scalar=True,
-              screw=_prismatic_screw),
+              screw=_prismatic_screw, constant_twists=True),
     JointKind("helical", 1, _helical_motion, _helical_twists, scalar=True, angles=(0,),
-              screw=_helical_screw),
+              screw=_helical_screw, constant_twists=True),
     JointKind("cylindrical", 2, _cylindrical_motion, _cylindrical_twists,
-              suffixes=("theta", "d"), angles=(0,)),
+              suffixes=("theta", "d"), angles=(0,), constant_twists=True),
     JointKind("universal", 2, _universal_motion, _universal_twists,
               suffixes=("theta1", "theta2"), angles=(0, 1)),
     JointKind("spherical", 3, _spherical_motion, _spherical_twists, suffixes=("rx", "ry", "rz")),
