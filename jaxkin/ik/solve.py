@@ -72,12 +72,14 @@ def _secondary(nullspace, robot: Robot, links):
     if nullspace == "centering":
         h = _centering(robot)
     elif nullspace == "manipulability":
-        from jaxkin.kinematics.jacobian import jacobian
-        from jaxkin.kinematics.manipulability import yoshikawa
+        from jaxkin.kinematics.hessian import manipulability_gradient
 
-        def h(q1):
-            J = jacobian(robot, q1, links[0], "world_aligned")
-            return -jnp.log(yoshikawa(J) + jnp.finfo(q1.dtype).eps)
+        def cost(qb):  # -log(w + eps) and its gradient, w Yoshikawa's measure (closed form)
+            w, dw = manipulability_gradient(robot, qb, links[0], "yoshikawa")
+            eps = jnp.finfo(qb.dtype).eps
+            return -jnp.log(w + eps), -dw / (w + eps)[..., None]
+
+        return (lambda qb: cost(qb)[0]), (lambda qb: cost(qb)[1])
     else:  # a callable cost(robot, q): solve_ik has validated the option
         def h(q1):
             return nullspace(robot, q1)

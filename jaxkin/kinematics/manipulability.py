@@ -5,6 +5,9 @@ block of one, e.g. ``J[..., 3:, :]`` for the linear part. MR 5.4 studies the ang
 linear parts separately because they have different units; `ellipsoids` and `measures` take a
 ``part`` argument for that.
 
+`measure_gradient` gives the gradient of each measure with respect to q in closed form from the
+kinematic Hessian (`jaxkin.hessian`), without differentiating an eigen- or LU decomposition.
+
 Singular configurations return finite values everywhere: condition numbers are capped at
 1/eps of the dtype (the smallest eigenvalue is floored at eps times the largest), and
 mu3 = sqrt(det(A)) uses a square root with a finite derivative at 0.
@@ -29,6 +32,8 @@ __all__ = [
     "Measures",
     "measures",
     "yoshikawa",
+    "MEASURES",
+    "measure_gradient",
 ]
 
 _PARTS = {"angular": slice(0, 3), "linear": slice(3, 6), "full": slice(0, 6)}
@@ -156,3 +161,74 @@ def yoshikawa(J: jax.Array) -> jax.Array:
     """Yoshikawa's manipulability sqrt(det(J J^T)) of the whole (..., m, n) Jacobian."""
     A = J @ jnp.swapaxes(J, -1, -2)
     return safe_sqrt(jnp.linalg.det(A))
+
+
+MEASURES = ("yoshikawa", "mu1", "mu2", "mu3")
+"""Measures `measure_gradient` differentiates ("yoshikawa" is mu3 of the chosen part)."""
+
+
+def measure_gradient(J: jax.Array, H: jax.Array, measure: str = "yoshikawa",
+                     part: str = "full") -> tuple[jax.Array, jax.Array]:
+    """A manipulability measure and its gradient with respect to q, in closed form.
+
+    With A = J J^T and H[..., :, i, j] = dJ[..., :, i] / dq_j (`jaxkin.hessian`, the same
+    frame as J), dA/dq_j = H_j J^T + J H_j^T, so (Haviland & Corke, Part II, 2023; Yoshikawa
+    1985 for the measure):
+
+    * yoshikawa / mu3 = sqrt(det A): d mu3 / dq_j = mu3 tr(J^+ H_j) = mu3 <A^-1 J, H_j>
+      (a linear solve with A, regularised by eps tr(A) so that it stays finite at exact
+      singularity, where mu3 and its gradient are ~0);
+    * mu2 = lambda_max / lambda_min, mu1 = sqrt(mu2): d lambda_k / dq_j = 2 u_k^T H_j J^T u_k
+      for the unit eigenvectors u_k of A, so d mu2 = mu2 (d lambda_max / lambda_max -
+      d lambda_min / lambda_min) and d mu1 = mu1 / 2 (...). Where `measures` floors
+      lambda_min at eps lambda_max the floor's derivative is used (a repeated extreme
+      eigenvalue has no derivative; the formula then gives one of its one-sided values).
+
+    Args:
+        J: (..., 6, n) Jacobian (or (..., m, n) with part="full").
+        H: (..., 6, n, n) its Hessian in the same frame (or (..., m, n, n)).
+        measure: one of `MEASURES`.
+        part: "full" (default), "linear" or "angular" rows of J.
+    Returns:
+        (value (...), gradient (..., n)); the value is the one `measures` / `yoshikawa` gives.
+    References:
+        J. Haviland and P. Corke, "Manipulator Differential Kinematics, Part II", IEEE RAM 2023
+        (the manipulability Jacobian); T. Yoshikawa, "Manipulability of Robotic Mechanisms",
+        IJRR 4(2), 1985; MR 5.4 for mu1-mu3.
+    """
+    if measure not in MEASURES:
+        raise ValueError(f"measure: expected one of {MEASURES}, got {measure!r}")
+    Jp = _part(J, part)
+    H = jnp.asarray(H, J.dtype)
+    if H.shape[-3:] != (J.shape[-2], J.shape[-1], J.shape[-1]):
+        raise ValueError(f"H: expected (..., {J.shape[-2]}, {J.shape[-1]}, {J.shape[-1]}) for "
+                         f"J of shape {tuple(J.shape)}, got {tuple(H.shape)}")
+    Hp = H[..., _PARTS[part], :, :]
+    A = Jp @ jnp.swapaxes(Jp, -1, -2)
+    m = A.shape[-1]
+    eye = jnp.eye(m, dtype=A.dtype)
+    if measure in ("yoshikawa", "mu3"):
+        w = safe_sqrt(jnp.linalg.det(A))
+        reg = jnp.finfo(A.dtype).eps * jnp.trace(A, axis1=-2, axis2=-1)[..., None, None]
+        G = jnp.linalg.solve(A + reg * eye, Jp)  # A^-1 J, (..., m, n)
+        return w, w[..., None] * jnp.einsum("...ai,...aij->...j", G, Hp)
+    lam, U = jnp.linalg.eigh(A)
+
+    def dlam(k):  # d lambda_k / dq (..., n)
+        u = U[..., :, k]
+        y = jnp.einsum("...ai,...a->...i", Jp, u)
+        return 2.0 * jnp.einsum("...a,...aij,...i->...j", u, Hp, y)
+
+    lmax, dmax = lam[..., -1], dlam(-1)
+    tiny = jnp.finfo(A.dtype).tiny
+    eps = jnp.finfo(A.dtype).eps
+    floor = eps * jnp.maximum(lmax, tiny)
+    floored = lam[..., 0] < floor
+    lmin = jnp.where(floored, floor, lam[..., 0])
+    dmin = jnp.where(floored[..., None], eps * dmax, dlam(0))
+    mu2 = jnp.maximum(lmax, tiny) / jnp.maximum(lmin, tiny)
+    rel = dmax / jnp.maximum(lmax, tiny)[..., None] - dmin / jnp.maximum(lmin, tiny)[..., None]
+    if measure == "mu2":
+        return mu2, mu2[..., None] * rel
+    mu1 = jnp.sqrt(mu2)
+    return mu1, 0.5 * mu1[..., None] * rel
