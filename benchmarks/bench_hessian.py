@@ -145,7 +145,12 @@ def main() -> None:
                 fh.write(text)
             elinks, name, _ = URDF_file(path)
         r = rtb.Robot(elinks, name=name)
-        perm = rb.permutation(names, [j.name for j in r.links if j.isjoint])
+        # rtb keeps each URDF joint's name on its child link (no public accessor).
+        joints = sorted((lk.jindex, getattr(lk, "_joint_name", None)) for lk in r.links
+                        if lk.isjoint)
+        rtb_names = [nm for _, nm in joints]
+        perm = (rb.permutation(names, rtb_names) if None not in rtb_names
+                else np.arange(n))  # same URDF, same joint order
         peers["rtb"] = (r, [np.ascontiguousarray(q[perm]) for q in q_all[:Bmax]], perm)
     if pin is not None:
         model = pin.buildModelFromXML(text)

@@ -94,21 +94,36 @@ def every_kind():
 _JACOBIANS: dict = {}
 
 
-def jacobian_fn(robot, link, frame):
-    """A jitted jaxkin.jacobian per (robot, link, frame); robots are the cached ones above."""
-    key = (id(robot), link, frame)
+def jacobians_fn(robot, link, frames):
+    """One jitted function giving jaxkin.jacobian in each of `frames` (one compile, shared FK),
+    per (robot, link, frames); the robots are the cached ones above."""
+    key = (id(robot), link, frames)
     if key not in _JACOBIANS:
-        _JACOBIANS[key] = jax.jit(lambda q: jaxkin.jacobian(robot, q, link, frame))
+        _JACOBIANS[key] = jax.jit(lambda q: [jaxkin.jacobian(robot, q, link, f) for f in frames])
     return _JACOBIANS[key]
 
 
-def finite_difference_hessian(robot, q: np.ndarray, link, frame, h: float = 1e-6):
-    """Central differences of jaxkin.jacobian, (B, 6, n, n) [:, :, i, j] = dJ_i/dq_j."""
+def finite_difference_hessians(robot, q: np.ndarray, link, frames, h: float = 1e-6):
+    """Central differences of jaxkin.jacobian per frame, (B, 6, n, n) [:, :, i, j] = dJ_i/dq_j."""
     B, n = q.shape
     steps = h * np.eye(n)
     qs = np.concatenate([q[:, None] + steps, q[:, None] - steps], axis=1)  # (B, 2n, n)
-    J = np.asarray(jacobian_fn(robot, link, frame)(jnp.asarray(qs)))
-    return np.moveaxis((J[:, :n] - J[:, n:]) / (2 * h), 1, -1)
+    out = []
+    for J in jacobians_fn(robot, link, frames)(jnp.asarray(qs)):
+        J = np.asarray(J)
+        out.append(np.moveaxis((J[:, :n] - J[:, n:]) / (2 * h), 1, -1))
+    return out
+
+
+EVERY_KIND_Q = np.random.default_rng(11).uniform(-1.0, 1.0, (2, 21))
+
+
+@functools.cache
+def every_kind_hessians(link, frames):
+    """(J, H) of `every_kind()` at EVERY_KIND_Q per frame, from one jitted call."""
+    robot = every_kind()
+    fn = jax.jit(lambda q: [hs.jacobian_and_hessian(robot, q, link, f) for f in frames])
+    return [tuple(np.asarray(x) for x in JH) for JH in fn(jnp.asarray(EVERY_KIND_Q))]
 
 
 def _pin_tensor(H) -> np.ndarray:
@@ -212,13 +227,10 @@ def test_panda_hessian_matches_jacfwd_and_is_symmetric_in_position():
 @pytest.mark.parametrize("link, frames", [("tip", FRAMES), ("b3", ("space",))])
 def test_every_joint_kind_matches_finite_differences(link, frames):
     robot = every_kind()
-    rng = np.random.default_rng(11)
-    q = rng.uniform(-1.0, 1.0, (2, robot.num_joints))
-    for frame in frames:
-        H = np.asarray(jaxkin.hessian(robot, q, link, frame))
-        fd = finite_difference_hessian(robot, q, link, frame)
-        scale = np.abs(fd).max()
-        np.testing.assert_allclose(H, fd, atol=1e-7 * scale, err_msg=frame)
+    assert robot.num_joints == EVERY_KIND_Q.shape[1]
+    fds = finite_difference_hessians(robot, EVERY_KIND_Q, link, frames)
+    for frame, (_, H), fd in zip(frames, every_kind_hessians(link, frames), fds, strict=True):
+        np.testing.assert_allclose(H, fd, atol=1e-7 * np.abs(fd).max(), err_msg=frame)
     if link == "b3":
         # Coordinates that do not move b3 (the spherical joint's, on the other branch) give
         # zero rows and columns; the mimic-driven ones (hel, pri) do not.
@@ -231,9 +243,9 @@ def test_every_joint_kind_matches_finite_differences(link, frames):
 def test_jacobian_dot_and_acceleration_are_h_contracted_with_rates():
     robot = every_kind()
     rng = np.random.default_rng(12)
-    n = robot.num_joints
-    q, qd, qdd = rng.uniform(-1, 1, (2, n)), rng.normal(size=(2, n)), rng.normal(size=(2, n))
-    J, H = (np.asarray(x) for x in hs.jacobian_and_hessian(robot, q, "tip", "space"))
+    q, n = EVERY_KIND_Q, robot.num_joints
+    qd, qdd = rng.normal(size=(2, n)), rng.normal(size=(2, n))
+    J, H = every_kind_hessians("tip", FRAMES)[0]  # space
     Jd = jaxkin.jacobian_dot(robot, q, "tip", qd, "space")
     np.testing.assert_allclose(Jd, np.einsum("baij,bj->bai", H, qd), atol=1e-12)
     a = jaxkin.link_acceleration(robot, q, qd, qdd, "tip")
