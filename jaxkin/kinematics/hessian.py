@@ -239,11 +239,10 @@ def _own_hessian(robot, own, joint_frame, T, frame, B, n, dtype):
         for c, d, term in _own_terms(robot, j, joint_frame[j], unit_tangents, B, dtype):
             extra[c, d] = extra[c, d] + term if (c, d) in extra else term
     keys = list(extra)
-    terms = tree.change_frame(jnp.stack([extra[k] for k in keys], -1), T, frame)
-    zero = jnp.zeros((B, 6), dtype)
-    where = {k: i for i, k in enumerate(keys)}
-    return jnp.stack([jnp.stack([terms[..., where[c, d]] if (c, d) in where else zero
-                                 for d in range(n)], -1) for c in range(n)], -2)
+    terms = tree.change_frame(jnp.stack([extra[k] for k in keys], -1), T, frame)  # (B, 6, K)
+    place = np.zeros((len(keys), n * n))  # static 0/1 map of the K terms into the n x n block
+    place[np.arange(len(keys)), [c * n + d for c, d in keys]] = 1.0
+    return (terms @ jnp.asarray(place, dtype)).reshape(B, 6, n, n)
 
 
 def _own_jacobian_dot(robot, own, joint_frame, T, frame, qdot, B, n, dtype):
