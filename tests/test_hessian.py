@@ -332,3 +332,12 @@ def test_solve_ik_manipulability_nullspace_reaches_target_and_raises_manipulabil
     w1, _ = jaxkin.manipulability_gradient(robot, res.q, TCP)
     assert bool(jnp.all(jnp.linalg.norm(g0, axis=-1) > 0))
     assert bool(jnp.all(w1 >= w0 * (1 - 1e-6))) and bool(jnp.any(w1 > 1.01 * w0))
+
+
+def test_robot_without_moving_joints_has_empty_hessian_and_zero_acceleration():
+    b = jaxkin.RobotBuilder("camera_mount", root="table")
+    b.add_joint("mount", "fixed", "table", "camera", origin=np.eye(4))
+    robot = b.build(jnp.float64)
+    q = jnp.zeros((3, 0))
+    assert jaxkin.hessian(robot, q, "camera", "world_aligned").shape == (3, 6, 0, 0)
+    np.testing.assert_array_equal(jaxkin.link_acceleration(robot, q, q, q, "camera"), 0.0)
