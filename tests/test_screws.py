@@ -20,7 +20,6 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from jaxkin.lie import screws as sc
-
 from tests.helpers import BATCH_SHAPES, DTYPES, assert_close
 
 mr = pytest.importorskip("modern_robotics")

@@ -22,7 +22,6 @@ from hypothesis import strategies as st
 from jax.test_util import check_grads
 
 from jaxkin.lie import se2, so2
-
 from tests.helpers import BATCH_SHAPES, DTYPES, assert_close, key
 
 PI = np.pi
