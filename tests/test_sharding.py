@@ -93,6 +93,15 @@ def kinematics(q, traversal):
 # One program per traversal: FK of all links, one link's pose, its body Jacobian.
 check("kinematics", lambda q: kinematics(q, "unrolled"), [q], [qs])
 check("kinematics_levels", lambda q: kinematics(q, "levels"), [q], [qs])
+# A stack of four robots split across the four devices, one robot (and its q) per device.
+robots = jaxkin.stack([robot.replace(T_parent_joint=robot.T_parent_joint.at[:, :3, 3].add(1e-3 * k))
+                       for k in range(4)])
+q_r = rng.uniform(-1.0, 1.0, (4, 2, robot.num_joints))
+check("robot_stack",
+      lambda S, q: (jaxkin.link_pose(S, q, ee), jaxkin.jacobian(S, q, ee, "world_aligned")),
+      [robots, q_r],
+      [jax.tree_util.tree_map(lambda x: distributed.shard_batch(x, mesh), robots),
+       distributed.shard_batch(q_r, mesh)])
 q32 = q.astype(np.float32).reshape(4, 2, -1)  # two batch axes, the first one sharded
 check("fk_float32_2d_batch", lambda q: jaxkin.forward_kinematics(robot, q), [q32],
       [distributed.shard_batch(q32, mesh)])
@@ -172,6 +181,11 @@ def test_shard_batch_splits_the_batch_axis_over_four_devices(child):
 def test_sharded_kinematics_match_one_device_without_collectives(child, name):
     _assert_sharded_like_unsharded(child[name])
     assert len(child[name]["sharded"]) == 3  # FK, link pose and Jacobian all batch-sharded
+
+
+def test_sharded_robot_stack_needs_no_collectives(child):
+    _assert_sharded_like_unsharded(child["robot_stack"])  # asserts no collectives too
+    assert len(child["robot_stack"]["sharded"]) == 2
 
 
 def test_sharded_float32_two_batch_axes(child):

@@ -71,6 +71,7 @@ from jaxkin.lie._numerics import as_float, check_trailing
 from jaxkin.lie.rotations import axis_matrix as _axis_matrix
 from jaxkin.lie.rotations import parse_sequence as _parse_seq
 from jaxkin.model.robot import Robot
+from jaxkin.model.stack import over_robots
 
 __all__ = [
     "REPRESENTATIONS",
@@ -265,6 +266,7 @@ def rate_map_inverse(
     return solve_triangular(R, jnp.swapaxes(Q[..., :3, :], -1, -2), lower=False)
 
 
+@over_robots("q")
 def analytic_pose(
     robot: Robot, q: jax.Array, link: str | int, representation: str = "euler",
     seq: str = "ZYX", *, extrinsic: bool | None = None,
@@ -292,6 +294,7 @@ def _pose_and_jacobian(robot: Robot, q: jax.Array, link: str | int):
     return T.reshape(*batch, 4, 4), J.reshape(*batch, 6, robot.num_joints)
 
 
+@over_robots("q")
 def analytic_jacobian(
     robot: Robot, q: jax.Array, link: str | int, representation: str = "euler",
     seq: str = "ZYX", *, extrinsic: bool | None = None, damping: float | None = None,

@@ -20,6 +20,7 @@ from jaxkin.kinematics import tree
 from jaxkin.kinematics.tree import LEVELS_MIN_JOINTS as LEVELS_MIN_JOINTS
 from jaxkin.kinematics.tree import TRAVERSALS as TRAVERSALS
 from jaxkin.model.robot import Robot
+from jaxkin.model.stack import over_robots
 
 __all__ = ["forward_kinematics", "link_pose", "link_poses", "TRAVERSALS", "LEVELS_MIN_JOINTS"]
 
@@ -41,6 +42,7 @@ def resolve_links(robot: Robot, links, traversal: str = "auto") -> tuple[int, ..
     return idx
 
 
+@over_robots("q")
 def link_poses(
     robot: Robot, q: jax.Array, links: Sequence[str | int], *, traversal: str = "auto"
 ) -> jax.Array:
@@ -64,6 +66,7 @@ def link_poses(
     return _poses(robot, q, idx, traversal)
 
 
+@over_robots("q")
 def forward_kinematics(robot: Robot, q: jax.Array, *, traversal: str = "auto") -> jax.Array:
     """World poses of all links (MR ch. 4; Handbook section 1.6).
 
@@ -80,6 +83,7 @@ def forward_kinematics(robot: Robot, q: jax.Array, *, traversal: str = "auto") -
     return link_poses(robot, q, range(robot.num_links), traversal=traversal)
 
 
+@over_robots("q")
 def link_pose(
     robot: Robot, q: jax.Array, link: str | int | None = None, *, traversal: str = "auto"
 ) -> jax.Array:

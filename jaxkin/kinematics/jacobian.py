@@ -33,6 +33,7 @@ from jaxkin.kinematics.fk import link_poses, resolve_links
 from jaxkin.kinematics.tree import FRAMES as FRAMES
 from jaxkin.lie import se3
 from jaxkin.model.robot import Robot
+from jaxkin.model.stack import over_robots
 
 __all__ = ["FRAMES", "jacobian", "jacobians", "jacobian_autodiff", "point_jacobian",
            "jacobian_dot"]
@@ -47,6 +48,7 @@ def _jacobians(robot: Robot, q: jax.Array, links: tuple[int, ...], frame: str,
     return J.reshape(*batch, 6, n) if single else J.reshape(*batch, len(links), 6, n)
 
 
+@over_robots("q")
 def jacobians(
     robot: Robot, q: jax.Array, links: Sequence[str | int], frame: str = "space", *,
     traversal: str = "auto",
@@ -70,6 +72,7 @@ def jacobians(
     return _jacobians(robot, q, idx, frame, traversal)
 
 
+@over_robots("q")
 def jacobian(
     robot: Robot, q: jax.Array, link: str | int | None = None, frame: str = "space", *,
     traversal: str = "auto",
@@ -94,6 +97,7 @@ def jacobian(
     return _jacobians(robot, robot.check_q(q), idx, frame, traversal, single=True)
 
 
+@over_robots("q", "point")
 def point_jacobian(robot: Robot, q: jax.Array, link: str | int | None, point) -> jax.Array:
     """Jacobian of a point fixed on a link: rows [w; v_point], both in world coordinates.
 
@@ -112,6 +116,7 @@ def point_jacobian(robot: Robot, q: jax.Array, link: str | int | None, point) ->
     return tree.change_frame(Js, T, "world_aligned", point=point)
 
 
+@over_robots("q")
 def jacobian_autodiff(
     robot: Robot, q: jax.Array, link: str | int | None = None, frame: str = "space"
 ) -> jax.Array:
@@ -148,6 +153,7 @@ def _jacobian_autodiff(robot: Robot, q: jax.Array, links: tuple[int, ...], frame
     return J.reshape(*batch, 6, n)
 
 
+@over_robots("q", "qdot")
 def jacobian_dot(
     robot: Robot, q: jax.Array, link, qdot=None, frame: str = "space"
 ) -> jax.Array:

@@ -31,6 +31,7 @@ Arrays handed to and returned by this module are flat: q is (B, n) in the robot'
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import jax
@@ -60,11 +61,57 @@ LEVELS_MIN_JOINTS = 48
 
 
 def prepare(robot: Robot, q) -> tuple[Robot, jax.Array, tuple[int, ...]]:
-    """(robot in q's dtype, q as (B, n), batch shape); q's shape checked at trace time."""
+    """(robot in q's dtype, q as (B, n), batch shape); q's shape checked at trace time.
+
+    A per-element base (`Robot.with_base`) comes back flattened to (B, 4, 4) beside q.
+    """
     q = robot.check_q(q)
     robot = robot.astype(q.dtype) if robot.dtype != q.dtype else robot
     batch = tuple(q.shape[:-1])
-    return robot, q.reshape(int(np.prod(batch, dtype=np.int64)), robot.num_joints), batch
+    B = int(np.prod(batch, dtype=np.int64))
+    base = robot.T_world_base
+    if base is not None and base.ndim > 2:
+        try:
+            fits = np.broadcast_shapes(base.shape[:-2], batch) == batch
+        except ValueError:
+            fits = False
+        if not fits:
+            raise ValueError(
+                f"T_world_base: its batch shape {tuple(base.shape[:-2])} does not broadcast "
+                f"against the batch shape {batch} of q")
+        base = jnp.broadcast_to(base, (*batch, 4, 4)).reshape(B, 4, 4)
+        robot = dataclasses.replace(robot, T_world_base=base)
+    return robot, q.reshape(B, robot.num_joints), batch
+
+
+def on_base(robot: Robot, T: jax.Array) -> jax.Array:
+    """World poses (B, L, rows, 4) from poses relative to the root link (the robot's base)."""
+    base = robot.T_world_base
+    if base is None:
+        return T
+    R, p = base[..., :3, :3], base[..., :3, 3]
+    if base.ndim == 3:  # (B, 4, 4): one base per element
+        R, p = R[:, None], p[:, None]
+    top = jnp.einsum("...ij,...jk->...ik", R, T[..., :3, :])
+    top = top.at[..., 3].add(p)
+    return jnp.concatenate([top, T[..., 3:, :]], axis=-2)
+
+
+def space_on_base(robot: Robot, J: jax.Array) -> jax.Array:
+    """Space Jacobians (B, L, 6, n) in the world frame from those in the root link's frame:
+    Ad_{T_world_base} J (MR eq. 3.83)."""
+    base = robot.T_world_base
+    if base is None:
+        return J
+    R, p = base[..., :3, :3], base[..., :3, 3]
+    if base.ndim == 3:
+        R, p = R[:, None], p[:, None]
+    w = jnp.einsum("...ij,...jn->...in", R, J[..., :3, :])
+    v = jnp.einsum("...ij,...jn->...in", R, J[..., 3:, :])
+    p0, p1, p2 = (p[..., i, None] for i in range(3))
+    w0, w1, w2 = (w[..., i, :] for i in range(3))
+    v = v + jnp.stack([p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0], axis=-2)
+    return jnp.concatenate([w, v], axis=-2)
 
 
 def check_frame(frame: str) -> str:
@@ -392,7 +439,7 @@ def transforms(robot: Robot, q: jax.Array, links: Sequence[int], *, traversal: s
     links = list(links)
     B = q.shape[0]
     if choose_traversal(robot, links, traversal) == "levels":
-        T = level_walk(robot, q, links)
+        T = on_base(robot, level_walk(robot, q, links))
         return pad_bottom(T) if rows == 4 else T
     if layout not in ("auto", "components", "blocks"):
         raise ValueError(f"layout: expected 'auto', 'components' or 'blocks', got {layout!r}")
@@ -401,9 +448,9 @@ def transforms(robot: Robot, q: jax.Array, links: Sequence[int], *, traversal: s
         layout = "components" if few else "blocks"
     if layout == "components":
         world = walk(robot, q, links)
-        return pack_poses([world[i] for i in links], B, q.dtype, rows)
+        return on_base(robot, pack_poses([world[i] for i in links], B, q.dtype, rows))
     world = block_walk(robot, q, links)
-    return pack_blocks([world[i] for i in links], B, q.dtype, rows)
+    return on_base(robot, pack_blocks([world[i] for i in links], B, q.dtype, rows))
 
 
 def transforms_and_jacobians(robot: Robot, q: jax.Array, links: Sequence[int],
@@ -419,12 +466,13 @@ def transforms_and_jacobians(robot: Robot, q: jax.Array, links: Sequence[int],
     B, n = q.shape
     if choose_traversal(robot, links, traversal) == "levels":
         T, J = level_walk(robot, q, links, jacobians=True)
+        T, J = on_base(robot, T), space_on_base(robot, J)
         J = change_frame(J, T, frame)
         return (pad_bottom(T) if rows == 4 else T), J
     world, joint_frame = block_walk(robot, q, links, frames=True)
     J_s = block_space_jacobians(robot, joint_frame, links, B, n, q.dtype)
-    T = pack_blocks([world[i] for i in links], B, q.dtype, rows)
-    J = jnp.stack([J_s[i] for i in links], axis=1)
+    T = on_base(robot, pack_blocks([world[i] for i in links], B, q.dtype, rows))
+    J = space_on_base(robot, jnp.stack([J_s[i] for i in links], axis=1))
     return T, change_frame(J, T, frame)
 
 
@@ -434,8 +482,8 @@ def joint_frames(robot: Robot, q: jax.Array) -> tuple[jax.Array, dict[int, jax.A
     B = q.shape[0]
     links = list(range(robot.num_links))
     world, joint_frame = block_walk(robot, q, links, frames=True)
-    frames = {j: W for j, (W, _, _) in joint_frame.items()}
-    return pack_blocks([world[i] for i in links], B, q.dtype, 3), frames
+    frames = {j: on_base(robot, W[:, None])[:, 0] for j, (W, _, _) in joint_frame.items()}
+    return on_base(robot, pack_blocks([world[i] for i in links], B, q.dtype, 3)), frames
 
 
 def change_frame(J: jax.Array, T: jax.Array, frame: str, point=None) -> jax.Array:

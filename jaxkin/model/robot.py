@@ -102,8 +102,10 @@ _LEAVES = (
     "upper",
     "velocity_limit",
     "effort_limit",
+    "T_world_base",
 )
-_META = ("name", "link_names", "joint_names", "joints", "link_parent", "link_joint", "tip")
+_META = ("name", "link_names", "joint_names", "joints", "link_parent", "link_joint", "tip",
+         "stack_size")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,6 +135,11 @@ class Robot:
         q_offset: (n_j,) offset added to that coordinate (mimic offset, DH theta/d offset).
         lower, upper: (num_joints,) position limits (+-inf where unbounded).
         velocity_limit, effort_limit: (num_joints,) (inf where unknown).
+        T_world_base: None (the root link is the world frame), or the pose of the root link in
+            the world, (4, 4) or (..., 4, 4) per configuration element (`with_base`).
+
+    A stack of robots (`jaxkin.stack`) has ``stack_size`` R > 0 and every leaf carries a
+    leading robot axis of length R; every kinematics entry point then takes q as (R, ..., n).
     """
 
     name: str
@@ -154,6 +161,8 @@ class Robot:
     velocity_limit: jax.Array
     effort_limit: jax.Array
     tip: int = -1
+    T_world_base: jax.Array | None = None
+    stack_size: int = 0
 
     # ---- sizes -------------------------------------------------------------------------
     @property
@@ -198,6 +207,31 @@ class Robot:
     def with_tip(self, link: str | int) -> Robot:
         """The same robot with another default tip link."""
         return dataclasses.replace(self, tip=self.link_index(link))
+
+    def with_base(self, T_world_base) -> Robot:
+        """The same robot standing on a base pose: every world pose becomes T_world_base @ T.
+
+        Args:
+            T_world_base: (4, 4) pose of the root link in the world, or (..., 4, 4) with one
+                base per configuration element (a mobile base, a per-sample mounting); its
+                batch axes broadcast against those of q. ``None`` removes the base. For a
+                stack of R robots, (R, 4, 4) gives each robot its own base.
+        Returns:
+            A Robot whose FK, Jacobians (space and world-aligned frames are the world's),
+            IK targets and workspace samples are in the world frame.
+        Raises:
+            ValueError: T_world_base does not end in (4, 4).
+        """
+        if T_world_base is None:
+            return dataclasses.replace(self, T_world_base=None)
+        T = jnp.asarray(T_world_base)
+        if not jnp.issubdtype(T.dtype, jnp.floating):
+            T = T.astype(self.dtype)
+        if T.ndim < 2 or T.shape[-2:] != (4, 4):
+            raise ValueError(f"T_world_base: expected shape (..., 4, 4), got {tuple(T.shape)}")
+        if self.stack_size and (T.ndim < 3 or T.shape[0] != self.stack_size):
+            T = jnp.broadcast_to(T, (self.stack_size, *T.shape))
+        return dataclasses.replace(self, T_world_base=T.astype(self.dtype))
 
     # ---- lookups -----------------------------------------------------------------------
     def link_index(self, link: str | int) -> int:
@@ -277,8 +311,9 @@ class Robot:
         for j in self.joints:
             kinds[j.kind] = kinds.get(j.kind, 0) + 1
         summary = ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
+        stack = f"stack of {self.stack_size} robots, " if self.stack_size else ""
         return (
-            f"Robot({self.name!r}, {self.num_links} links, {self.num_joints} coordinates; "
+            f"Robot({self.name!r}, {stack}{self.num_links} links, {self.num_joints} coordinates; "
             f"joints: {summary}; dtype={self.dtype})"
         )
 
