@@ -37,6 +37,7 @@ from jaxkin.lie import se2 as se2
 from jaxkin.lie import se3 as se3
 from jaxkin.lie import so2 as so2
 from jaxkin.lie import so3 as so3
+from jaxkin.model import cspace as cspace
 from jaxkin.model.dh import from_dh as from_dh
 from jaxkin.model.mjcf import from_qpos as from_qpos
 from jaxkin.model.mjcf import load_mjcf as load_mjcf
@@ -46,6 +47,8 @@ from jaxkin.model.poe import from_poe as from_poe
 from jaxkin.model.poe import to_poe as to_poe
 from jaxkin.model.robot import Robot as Robot
 from jaxkin.model.robot import RobotBuilder as RobotBuilder
+from jaxkin.model.stack import stack as stack
+from jaxkin.model.stack import unstack as unstack
 from jaxkin.model.urdf import load_urdf as load_urdf
 from jaxkin.model.urdf import to_urdf as to_urdf
 

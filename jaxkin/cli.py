@@ -275,6 +275,7 @@ def info(args) -> dict:
     import numpy as np
 
     from jaxkin import robots
+    from jaxkin.model.cspace import topology as cspace_topology
     from jaxkin.model.joints import JOINT_DOF
     from jaxkin.model.mobility import grubler
 
@@ -311,6 +312,7 @@ def info(args) -> dict:
         "joints": joints,
         "grubler": {"dof": dof, "m": 6, "N": robot.num_links, "J": len(robot.joints),
                     "sum_f": sum(freedoms)},
+        "configuration_space": cspace_topology(robot),
     }
 
 
@@ -327,7 +329,7 @@ def _print_info(r: dict) -> None:
           f"{' (' + ', '.join(other) + ')' if other else ''}; root {r['root']}, "
           f"end effector {r['end_effector'] or '(none registered)'}")
     print(f"DOF by Grübler: m (N - 1 - J) + sum f = {g['m']} ({g['N']} - 1 - {g['J']}) + "
-          f"{g['sum_f']} = {g['dof']}")
+          f"{g['sum_f']} = {g['dof']}; C-space {r['configuration_space']}")
     by_child = {j["child"]: j for j in r["joints"]}
     children: dict[str, list[str]] = {}
     for name, parent in zip(r["links"], r["link_parent"], strict=True):

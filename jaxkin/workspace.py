@@ -48,6 +48,7 @@ from jaxkin.kinematics import manipulability as manip
 from jaxkin.kinematics import tree
 from jaxkin.kinematics.fk import link_pose
 from jaxkin.kinematics.jacobian import jacobian
+from jaxkin.model import cspace
 from jaxkin.model.joints import is_pure_rotation
 from jaxkin.model.robot import Robot
 from jaxkin.progress import progress_bar
@@ -106,17 +107,17 @@ def sample_configurations(robot: Robot, key, num: int, *, start=0) -> jax.Array:
         start: index of the first sample (may be traced), so that chunks of one stream can be
             drawn independently and any chunking gives the same samples.
     Returns:
-        (num, num_joints) configurations; coordinates with infinite limits lie in [-pi, pi].
+        (num, num_joints) configurations drawn by `jaxkin.cspace.sample`: uniform within the
+        limits, angles without limits uniform on [-pi, pi], spherical joints from the Haar
+        measure on SO(3); linear coordinates without limits lie in [-pi, pi] (metres).
     """
     key, _ = _as_key(key)
-    lo, hi = sampling_bounds(robot)
     idx = jnp.asarray(start, jnp.uint32) + jnp.arange(num, dtype=jnp.uint32)
 
     def one(i):
-        return jax.random.uniform(jax.random.fold_in(key, i), (robot.num_joints,), robot.dtype)
+        return cspace.sample(robot, jax.random.fold_in(key, i), unbounded_range=jnp.pi)
 
-    u = jax.vmap(one)(idx)
-    return lo + u * (hi - lo)
+    return jax.vmap(one)(idx)
 
 
 def _volume(J: jax.Array, part: str) -> jax.Array:

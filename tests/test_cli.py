@@ -98,6 +98,7 @@ def test_info_lists_the_tree_and_the_grubler_dof(runs):
     assert r["robot"] == "panda" and r["links"] == list(panda.link_names)
     assert r["num_joints"] == panda.num_joints == r["grubler"]["dof"] == 7
     assert r["num_tree_joints"] == 10  # 7 revolute, 3 fixed (flange, hand, tcp)
+    assert r["configuration_space"] == "I^7"  # seven limited revolute joints (MR 2.3)
     g = r["grubler"]
     assert g["dof"] == jaxkin.grubler(g["N"], [1] * 7 + [0] * (g["J"] - 7))
     coords = [c for j in r["joints"] for c in j["coordinates"]]
@@ -248,6 +249,8 @@ def test_argument_errors_are_one_line(capsys):
 
 
 def test_human_readable_info_and_fk(capsys):
+    assert cli.main(["info", "planar_3r"]) == 0
+    assert "C-space T^3" in capsys.readouterr().out  # three continuous joints: a torus
     assert cli.main(["info", "two_arm_torso"]) == 0
     out = capsys.readouterr().out
     robot = jaxkin.robots.two_arm_torso()
