@@ -51,6 +51,7 @@ from jaxkin.kinematics.jacobian import jacobian
 from jaxkin.model import cspace
 from jaxkin.model.joints import is_pure_rotation
 from jaxkin.model.robot import Robot
+from jaxkin.model.stack import over_robots
 from jaxkin.progress import progress_bar
 
 __all__ = [
@@ -97,6 +98,7 @@ def _as_key(key) -> tuple[jax.Array, int | None]:
     return key, None
 
 
+@over_robots()
 def sample_configurations(robot: Robot, key, num: int, *, start=0) -> jax.Array:
     """`num` configurations uniform within the limits, sample i a function of (key, start + i).
 

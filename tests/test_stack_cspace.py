@@ -257,3 +257,13 @@ def test_sample_is_uniform_on_each_factor(mixed):
     assert np.all(np.abs(q[:, 5:8]) <= 1.5)
     with pytest.raises(ValueError, match=r"\['float:x', 'float:y', 'float:z'\] .* no limits"):
         cspace.sample(mixed, jax.random.PRNGKey(0), (2,))
+
+
+def test_cspace_and_sampling_on_a_stack(ur5s):
+    narrow = ur5s[1].replace(lower=ur5s[1].lower * 0.1, upper=ur5s[1].upper * 0.1)
+    stack = jaxkin.stack([ur5s[0], narrow])
+    q = np.asarray(jaxkin.workspace.sample_configurations(stack, 0, 256))
+    assert q.shape == (2, 256, 6)
+    assert np.all(np.abs(q[1]) <= np.asarray(narrow.upper)) and np.abs(q[0]).max() > 1.0
+    d = cspace.distance(stack, q[:, :4], q[:, 4:8])
+    np.testing.assert_allclose(d, np.linalg.norm(q[:, :4] - q[:, 4:8], axis=-1), atol=1e-12)

@@ -35,6 +35,7 @@ from jaxkin.lie import so3
 from jaxkin.lie._numerics import PI, safe_sqrt, small_angle_threshold, wrap_angle
 from jaxkin.model.joints import KINDS
 from jaxkin.model.robot import Robot
+from jaxkin.model.stack import over_robots
 
 __all__ = ["topology", "wrapping", "normalize", "difference", "integrate", "interpolate",
            "distance", "sample"]
@@ -122,6 +123,7 @@ def _on_rotations(q, rotations, fn, *others):
     return q
 
 
+@over_robots("q")
 def normalize(robot: Robot, q: jax.Array) -> jax.Array:
     """q in the canonical chart: circles wrapped to (-pi, pi], rotation angles in [0, pi].
 
@@ -133,6 +135,7 @@ def normalize(robot: Robot, q: jax.Array) -> jax.Array:
     return _on_rotations(q, rotations, _canonical)
 
 
+@over_robots("q1", "q2")
 def difference(robot: Robot, q1: jax.Array, q2: jax.Array) -> jax.Array:
     """The tangent vector dq from q1 to q2, so that ``integrate(robot, q1, dq)`` is q2.
 
@@ -157,6 +160,7 @@ def difference(robot: Robot, q1: jax.Array, q2: jax.Array) -> jax.Array:
     return _on_rotations(d, rotations, relative, q1, q2)
 
 
+@over_robots("q", "dq")
 def integrate(robot: Robot, q: jax.Array, dq: jax.Array) -> jax.Array:
     """q moved by the tangent vector dq (the inverse of `difference`), in the canonical chart
     for circles and rotations."""
@@ -173,6 +177,7 @@ def integrate(robot: Robot, q: jax.Array, dq: jax.Array) -> jax.Array:
     return _on_rotations(out, rotations, moved, q, dq)
 
 
+@over_robots("q1", "q2")
 def interpolate(robot: Robot, q1: jax.Array, q2: jax.Array, t) -> jax.Array:
     """The geodesic from q1 (t = 0) to q2 (t = 1): ``integrate(q1, t * difference(q1, q2))``.
 
@@ -185,6 +190,7 @@ def interpolate(robot: Robot, q1: jax.Array, q2: jax.Array, t) -> jax.Array:
     return integrate(robot, q1, t * difference(robot, q1, q2))
 
 
+@over_robots("q1", "q2")
 def distance(robot: Robot, q1: jax.Array, q2: jax.Array, weights=None) -> jax.Array:
     """Length of the tangent vector from q1 to q2, sqrt(sum_i w_i dq_i^2); a spherical joint
     contributes its rotation angle. Differentiable everywhere (also at q1 == q2).
@@ -201,6 +207,7 @@ def distance(robot: Robot, q1: jax.Array, q2: jax.Array, weights=None) -> jax.Ar
     return safe_sqrt(jnp.sum(w * d * d, axis=-1))
 
 
+@over_robots()
 def sample(robot: Robot, key, shape: tuple[int, ...] = (), *, unbounded_range=None) -> jax.Array:
     """Configurations drawn uniformly from C.
 
