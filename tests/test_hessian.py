@@ -341,3 +341,23 @@ def test_robot_without_moving_joints_has_empty_hessian_and_zero_acceleration():
     q = jnp.zeros((3, 0))
     assert jaxkin.hessian(robot, q, "camera", "world_aligned").shape == (3, 6, 0, 0)
     np.testing.assert_array_equal(jaxkin.link_acceleration(robot, q, q, q, "camera"), 0.0)
+
+
+def test_hessian_on_a_base_and_on_a_stack():
+    """A base pose (one per configuration) and a stack of robots, against jacfwd of the
+    Jacobian of the same based robots (float64)."""
+    robot = jaxkin.robots.panda().astype(jnp.float64)
+    q = jax.random.uniform(jax.random.PRNGKey(0), (2, 7), jnp.float64, robot.lower, robot.upper)
+    qd = jax.random.normal(jax.random.PRNGKey(2), (2, 7), jnp.float64)
+    T_b = jaxkin.se3.exp(jax.random.normal(jax.random.PRNGKey(1), (2, 6), jnp.float64))
+    based = robot.with_base(T_b)
+    for frame in ("space", "world_aligned", "body"):
+        H = jaxkin.hessian(based, q, frame=frame)
+        ref = jax.vmap(jax.jacfwd(
+            lambda qq, T, frame=frame: jaxkin.jacobian(robot.with_base(T), qq, frame=frame)))(q, T_b)
+        np.testing.assert_allclose(H, ref, atol=1e-12)
+        np.testing.assert_allclose(jaxkin.jacobian_dot(based, q, None, qd, frame=frame),
+                                   jnp.einsum("bain,bn->bai", ref, qd), atol=1e-12)
+    stack = jaxkin.stack([robot, robot.replace(q_offset=robot.q_offset + 0.1)])
+    H = jaxkin.hessian(stack, jnp.stack([q, q]))
+    np.testing.assert_allclose(H[1], jaxkin.hessian(jaxkin.unstack(stack)[1], q), atol=1e-13)

@@ -47,6 +47,7 @@ dtype and compiles itself like `jaxkin.jacobian`; the pass is the unrolled trave
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import warnings
 
@@ -58,6 +59,7 @@ from jaxkin.kinematics import manipulability, tree
 from jaxkin.kinematics.fk import resolve_links
 from jaxkin.model.joints import KINDS, TRACED, params
 from jaxkin.model.robot import Robot
+from jaxkin.model.stack import over_robots
 
 __all__ = ["hessian", "jacobian_and_hessian", "jacobian_dot", "link_acceleration",
            "manipulability_gradient", "second_order", "bracket_pairs"]
@@ -267,8 +269,10 @@ def _own_jacobian_dot(robot, own, joint_frame, T, frame, qdot, B, n, dtype):
 @functools.partial(jax.jit, static_argnames=("link", "frame"))
 def _hessian(robot: Robot, q: jax.Array, link: int, frame: str):
     robot_c, qb, batch = tree.prepare(robot, q)
+    L = tree.base_frame_map(robot_c, frame)  # computed on the root, then moved by the base
     n = robot.num_joints
-    _, J, H = second_order(robot_c, qb, link, frame, None)
+    _, J, H = second_order(dataclasses.replace(robot_c, T_world_base=None), qb, link, frame, None)
+    J, H = tree.map_twists(L, J), tree.map_twists(L, H)
     return J.reshape(*batch, 6, n), H.reshape(*batch, 6, n, n)
 
 
@@ -279,7 +283,9 @@ def _rates(robot: Robot, q: jax.Array, qdot: jax.Array, qddot, link: int, frame:
     robot_c, qb, batch = tree.prepare(robot, jnp.broadcast_to(q, shape))
     qd = jnp.broadcast_to(qdot, shape).reshape(qb.shape)
     n = robot.num_joints
-    _, J, Jd = second_order(robot_c, qb, link, frame, qd)
+    L = tree.base_frame_map(robot_c, frame)
+    _, J, Jd = second_order(dataclasses.replace(robot_c, T_world_base=None), qb, link, frame, qd)
+    J, Jd = tree.map_twists(L, J), tree.map_twists(L, Jd)
     if qddot is None:
         return J.reshape(*batch, 6, n), Jd.reshape(*batch, 6, n)
     qdd = jnp.broadcast_to(qddot, shape).reshape(qb.shape)
@@ -299,6 +305,7 @@ def _link(robot: Robot, link) -> int:
     return resolve_links(robot, [robot.tip_link if link is None else link], "unrolled")[0]
 
 
+@over_robots("q")
 def jacobian_and_hessian(robot: Robot, q: jax.Array, link: str | int | None = None,
                          frame: str = "space") -> tuple[jax.Array, jax.Array]:
     """The Jacobian (..., 6, n) and its Hessian (..., 6, n, n) from one pass (see `hessian`)."""
@@ -306,6 +313,7 @@ def jacobian_and_hessian(robot: Robot, q: jax.Array, link: str | int | None = No
     return _hessian(robot, robot.check_q(q), _link(robot, link), frame)
 
 
+@over_robots("q")
 def hessian(robot: Robot, q: jax.Array, link: str | int | None = None,
             frame: str = "space") -> jax.Array:
     """Kinematic Hessian H[..., :, i, j] = dJ[..., :, i] / dq_j in closed form.
@@ -332,6 +340,7 @@ def hessian(robot: Robot, q: jax.Array, link: str | int | None = None,
     return jacobian_and_hessian(robot, q, link, frame)[1]
 
 
+@over_robots("q", "qdot")
 def jacobian_dot(robot: Robot, q: jax.Array, link, qdot=None, frame: str = "space") -> jax.Array:
     """Time derivative of the Jacobian, J-dot = H q-dot = sum_j dJ/dq_j qdot_j, in closed form.
 
@@ -362,6 +371,7 @@ def jacobian_dot(robot: Robot, q: jax.Array, link, qdot=None, frame: str = "spac
     return _rates(robot, q, qdot, None, _link(robot, link), frame)[1]
 
 
+@over_robots("q", "qdot", "qddot")
 def link_acceleration(robot: Robot, q: jax.Array, qdot: jax.Array, qddot: jax.Array,
                       link: str | int | None = None, frame: str = "space") -> jax.Array:
     """Acceleration of a link, d/dt (J qdot) = J qddot + J-dot qdot, rows [angular; linear].
@@ -396,6 +406,7 @@ def link_acceleration(robot: Robot, q: jax.Array, qdot: jax.Array, qddot: jax.Ar
     return _rates(robot, q, qdot, qddot, _link(robot, link), frame)
 
 
+@over_robots("q")
 def manipulability_gradient(robot: Robot, q: jax.Array, link: str | int | None = None,
                             measure: str = "yoshikawa", part: str = "full",
                             frame: str = "world_aligned") -> tuple[jax.Array, jax.Array]:

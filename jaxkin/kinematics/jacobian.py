@@ -34,6 +34,7 @@ from jaxkin.kinematics.hessian import jacobian_dot as jacobian_dot  # closed for
 from jaxkin.kinematics.tree import FRAMES as FRAMES
 from jaxkin.lie import se3
 from jaxkin.model.robot import Robot
+from jaxkin.model.stack import over_robots
 
 __all__ = ["FRAMES", "jacobian", "jacobians", "jacobian_autodiff", "point_jacobian",
            "jacobian_dot"]
@@ -48,6 +49,7 @@ def _jacobians(robot: Robot, q: jax.Array, links: tuple[int, ...], frame: str,
     return J.reshape(*batch, 6, n) if single else J.reshape(*batch, len(links), 6, n)
 
 
+@over_robots("q")
 def jacobians(
     robot: Robot, q: jax.Array, links: Sequence[str | int], frame: str = "space", *,
     traversal: str = "auto",
@@ -71,6 +73,7 @@ def jacobians(
     return _jacobians(robot, q, idx, frame, traversal)
 
 
+@over_robots("q")
 def jacobian(
     robot: Robot, q: jax.Array, link: str | int | None = None, frame: str = "space", *,
     traversal: str = "auto",
@@ -95,6 +98,7 @@ def jacobian(
     return _jacobians(robot, robot.check_q(q), idx, frame, traversal, single=True)
 
 
+@over_robots("q", "point")
 def point_jacobian(robot: Robot, q: jax.Array, link: str | int | None, point) -> jax.Array:
     """Jacobian of a point fixed on a link: rows [w; v_point], both in world coordinates.
 
@@ -113,6 +117,7 @@ def point_jacobian(robot: Robot, q: jax.Array, link: str | int | None, point) ->
     return tree.change_frame(Js, T, "world_aligned", point=point)
 
 
+@over_robots("q")
 def jacobian_autodiff(
     robot: Robot, q: jax.Array, link: str | int | None = None, frame: str = "space"
 ) -> jax.Array:
