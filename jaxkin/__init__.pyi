@@ -17,6 +17,7 @@ from jaxkin.ik import closed_form as analytic  # noqa: F401 (public name `jaxkin
 from jaxkin.ik.closed_form import analytic_ik as analytic_ik
 from jaxkin.ik.solve import IKResult as IKResult
 from jaxkin.ik.solve import solve_ik as solve_ik
+from jaxkin.ik.solve import solve_ik_path as solve_ik_path
 from jaxkin.kinematics import constraints as constraints
 from jaxkin.kinematics import manipulability as manipulability
 from jaxkin.kinematics import parallel as parallel

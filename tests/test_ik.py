@@ -129,7 +129,7 @@ def test_bad_input_raises_clear_errors():
         jaxkin.solve_ik(robot, T[..., :3, :], link)
     with pytest.raises(ValueError, match="not a rigid transform"):
         jaxkin.solve_ik(robot, T.at[0, 0, 0].mul(2.0), link)
-    with pytest.raises(ValueError, match=r"q: expected shape \(\.\.\., 6\)"):
+    with pytest.raises(ValueError, match=r"q0: expected shape \(\.\.\., 6\)"):
         jaxkin.solve_ik(robot, T, link, q0=jnp.zeros(5))
     with pytest.raises(ValueError, match="method"):
         jaxkin.solve_ik(robot, T, link, method="ccd")

@@ -36,8 +36,12 @@ def _needs_value(opt) -> bool:
 
 
 def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos_tol, rot_tol,
-                  max_iters):
-    """Run the optax loop on a flattened batch: target (N, L, 4, 4), q_init (N, n)."""
+                  max_iters, mask=None):
+    """Run the optax loop on a flattened batch: target (N, L, 4, 4), q_init (N, n).
+
+    With a joint `mask` (n,) (True: solved for), the other coordinates keep their values in
+    q_init exactly (their gradients are zeroed and their updates discarded).
+    """
     N, n = q_init.shape
     lo, hi, wrap = P.limits(robot)
     opt = optimizer if optimizer is not None else default_optimizer()
@@ -76,10 +80,14 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
         it, q, st, done, iters = s
         v, g = value_and_grad(q, target)
         g = jnp.nan_to_num(g)
+        if mask is not None:
+            g = jnp.where(jnp.asarray(mask), g, 0.0)
         updates, st_new = update(g, st, q, target, v)
         q_new = optax.projections.projection_box(optax.apply_updates(q, updates), box_lo,
                                                  box_hi)
         q_new = P.project(q_new, lo, hi, wrap)
+        if mask is not None:
+            q_new = jnp.where(jnp.asarray(mask), q_new, q)
         small = jnp.max(jnp.abs(q_new - q), axis=-1) < pos_tol
         stop = converged(q) & (small | (cost is None))
         frozen = done | stop
@@ -89,7 +97,10 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
             st_new)
         return it + 1, q, st, frozen, jnp.where(frozen, iters, iters + 1)
 
-    init = (jnp.zeros((), jnp.int32), P.project(q_init, lo, hi, wrap), state0,
+    q_start = P.project(q_init, lo, hi, wrap)
+    if mask is not None:
+        q_start = jnp.where(jnp.asarray(mask), q_start, q_init)
+    init = (jnp.zeros((), jnp.int32), q_start, state0,
             jnp.zeros((N,), bool), jnp.zeros((N,), jnp.int32))
     _, q, _, _, iters = jax.lax.while_loop(cond, body, init)
     return q, iters

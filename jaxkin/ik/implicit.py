@@ -13,7 +13,10 @@ finite for redundant arms (it picks the minimum-norm tangent) and near singulari
 Coordinates resting on a joint limit are held there: their tangent is zero and their columns
 leave J (the active set of the bound constraints).
 
-`attach(links, robot, target, weights, q_star)` returns q_star unchanged with this derivative;
+Held coordinates (a joint mask, `solve_ik(active=...)`) have zero tangent likewise.
+
+`attach(links, mask, robot, target, weights, q_star)` returns q_star unchanged with this
+derivative;
 it is a `jax.custom_jvp`, so both forward (jvp, jacfwd) and reverse (grad, vjp) modes work.
 """
 
@@ -30,15 +33,16 @@ from jaxkin.ik import problem as P
 __all__ = ["attach"]
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def attach(links, robot, target, weights, q_star):
-    """q_star (N, n), the IK solution for target (N, L, 4, 4), with implicit derivatives."""
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
+def attach(links, mask, robot, target, weights, q_star):
+    """q_star (N, n), the IK solution for target (N, L, 4, 4), with implicit derivatives;
+    `mask` (n,) static tuple of bools (True: solved for) or None."""
     del robot, target, weights
     return q_star
 
 
 @attach.defjvp
-def _attach_jvp(links, primals, tangents):
+def _attach_jvp(links, mask, primals, tangents):
     robot, target, weights, q_star = primals
     d_robot, d_target, _, _ = tangents
     N, n = q_star.shape
@@ -55,6 +59,8 @@ def _attach_jvp(links, primals, tangents):
     lo, hi, wrap = P.limits(robot)
     margin = 10 * jnp.finfo(dtype).eps * (1 + jnp.abs(q_star))
     active = ~wrap & ((q_star <= lo + margin) | (q_star >= hi - margin))
+    if mask is not None:
+        active = active | ~jnp.asarray(mask)
     J = J * (~active)[:, None, :].astype(dtype)
     scale = jnp.sum(J * J, axis=(-1, -2)) / n
     lam = (1e3 * jnp.finfo(dtype).eps * scale + jnp.finfo(dtype).tiny).astype(dtype)

@@ -63,6 +63,7 @@ class _State(NamedTuple):
     best_q: jax.Array
     best_cost: jax.Array
     best_r: jax.Array
+    best_J: jax.Array
 
 
 def _cost(r, w):
@@ -102,12 +103,16 @@ def newton_loop(
     nullspace=None,  # (value, gradient) of a secondary cost on (N, n) batches
     nullspace_gain: float = 5.0,
     candidates: jax.Array | None = None,
+    mask: tuple[bool, ...] | None = None,
 ):
     """Run LM or NR on a flattened batch: target (N, L, 4, 4), q_init (N, n).
 
     Re-seeds take `candidates` (N, S, n) in order while they last, then uniform samples.
+    With a joint `mask` (n,) (True: solved for), the other coordinates keep their values in
+    q_init exactly: their Jacobian columns and steps are zero and re-seeds leave them alone.
 
-    Returns q (N, n), iterations (N,) int32 and the residual (N, L, 6) at q.
+    Returns q (N, n), iterations (N,) int32, the residual (N, L, 6) at q and the method's
+    Jacobian there (N, L, 6, n): of the residual for LM, the body Jacobian for NR.
     """
     dtype = q_init.dtype
     N, n = q_init.shape
@@ -118,6 +123,7 @@ def newton_loop(
     f64 = is_float64(dtype)
     lam_min, lam_max = jnp.asarray(1e-9 if f64 else 1e-6, dtype), jnp.asarray(1e4, dtype)
     pinv_eps = jnp.asarray(1e-12 if f64 else 1e-7, dtype)
+    on = None if mask is None else jnp.asarray(mask)
 
     def evaluate(q):
         return _evaluate(robot, q, target, links, method)
@@ -130,6 +136,8 @@ def newton_loop(
         # of the box leaves the step, so the others compensate instead of stalling the clip.
         g = linalg.rmatvec(Jw, rw)  # gradient of the cost
         active = ~wrap & (((state.q <= lo) & (g > 0)) | ((state.q >= hi) & (g < 0)))
+        if on is not None:  # held joints leave the problem
+            active = active | ~on
         Jw = Jw * (~active)[:, None, :].astype(dtype)
         if method == "lm":
             lam = state.lam * (1.0 + LAM_COST * state.cost)  # scale-aware: larger far from target
@@ -144,6 +152,8 @@ def newton_loop(
             big = jnp.max(jnp.abs(dq_ns), axis=-1, keepdims=True)
             dq_ns = dq_ns * jnp.minimum(1.0, NULLSPACE_MAX_STEP / jnp.maximum(big, 1e-30))
             dq = dq + jnp.where(state.conv[:, None], dq_ns, 0.0)
+            if on is not None:
+                dq = jnp.where(on, dq, 0.0)
             return dq, jnp.where(state.conv, jnp.max(jnp.abs(dq_ns), axis=-1), jnp.inf)
         return dq, None
 
@@ -167,6 +177,7 @@ def newton_loop(
         best_q=q_init,
         best_cost=inf,
         best_r=ev0.r,
+        best_J=ev0.J,
     )
 
     def cond(s: _State):
@@ -183,6 +194,9 @@ def newton_loop(
             pick = jnp.take_along_axis(
                 candidates, jnp.minimum(s.reseeds, S - 1)[:, None, None], axis=1)[:, 0]
             q_rand = jnp.where((s.reseeds < S)[:, None], pick, q_rand)
+        if on is not None:  # re-seeds keep the held coordinates, the steps never move them
+            q_rand = jnp.where(on, q_rand, s.q)
+            q_step = jnp.where(on, q_step, s.q)
         first = s.it == 0
         q_cand = jnp.where(first, s.q, jnp.where(reseed[:, None], q_rand, q_step))
         ev = evaluate(q_cand)
@@ -218,11 +232,12 @@ def newton_loop(
         best_q = jnp.where(improve[:, None], q, s.best_q)
         best_cost = jnp.where(improve, score, s.best_cost)
         best_r = jnp.where(improve[:, None, None], ev.r, s.best_r)
+        best_J = jnp.where(improve[:, None, None, None], ev.J, s.best_J)
         attempt = jnp.where(reseed, 0, s.attempt + 1)
         reseeds = s.reseeds + reseed.astype(jnp.int32)
         iters = jnp.where(s.done | first, s.iters, s.iters + 1)
         return _State(s.it + 1, key, q, ev, cost_now, lam, done, conv_now, attempt, reseeds,
-                      iters, best_q, best_cost, best_r)
+                      iters, best_q, best_cost, best_r, best_J)
 
     out = jax.lax.while_loop(cond, body, state)
-    return out.best_q, out.iters, out.best_r
+    return out.best_q, out.iters, out.best_r, out.best_J

@@ -31,6 +31,7 @@ import numpy as np
 from jaxkin.kinematics import tree
 from jaxkin.lie import so3
 from jaxkin.lie._numerics import PI, wrap_angle
+from jaxkin.model.joints import is_pure_rotation
 from jaxkin.model.robot import Robot
 
 
@@ -93,8 +94,6 @@ def check_weights(weights, num_links: int, dtype) -> jax.Array:
     if w.shape != (num_links, 6):
         raise ValueError(f"weights: expected shape (6,) or ({num_links}, 6) "
                          f"[rot x, y, z, pos x, y, z per link], got {tuple(w.shape)}")
-    if not isinstance(w, jax.core.Tracer) and np.any(np.asarray(w) < 0):
-        raise ValueError("weights: must be >= 0")
     return w
 
 
@@ -177,4 +176,160 @@ def prepare(robot: Robot, target, link, weights, q0):
     if q0 is not None:
         q0 = jnp.broadcast_to(q0.astype(dtype), (*batch, robot.num_joints)).reshape(B, -1)
     robot_c = robot.astype(dtype) if robot.dtype != dtype else robot
-    return robot_c, links, single, target, check_weights(weights, len(links), dtype), q0, batch
+    w = check_weights(weights, len(links), dtype)
+    check_weight_values(w, [robot.link_names[i] for i in links])
+    return robot_c, links, single, target, w, q0, batch
+
+
+# ---- option checks ---------------------------------------------------------------------------
+
+
+def check_positive(name: str, value, unit: str) -> float:
+    """A finite positive Python float (tolerances, gains); ValueError naming the option."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a positive number ({unit}), got {value!r}") from None
+    if not (np.isfinite(v) and v > 0):
+        raise ValueError(f"{name}: expected a positive number ({unit}), got {value!r}")
+    return v
+
+
+def check_count(name: str, value, minimum: int) -> int:
+    """An integer option >= minimum (iteration caps, restarts); ValueError naming it."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+    if int(value) < minimum:
+        raise ValueError(f"{name}: expected an integer >= {minimum}, got {value}")
+    return int(value)
+
+
+def check_weight_values(w: jax.Array, link_names: Sequence[str]) -> None:
+    """Concrete weights: finite, >= 0 and not all zero for any link (which would make every
+    configuration a solution)."""
+    if isinstance(w, jax.core.Tracer):
+        return
+    a = np.asarray(w)
+    if not np.all(np.isfinite(a)):
+        raise ValueError("weights: must be finite")
+    if np.any(a < 0):
+        raise ValueError("weights: must be >= 0")
+    zero = np.flatnonzero(~np.any(a > 0, axis=-1))
+    if zero.size:
+        raise ValueError(
+            f"weights: all zero for link {link_names[int(zero[0])]!r}, so any configuration "
+            "would count as reaching it; give it a non-zero weight on some axis or leave the "
+            "link out")
+
+
+def parse_active(robot: Robot, active) -> tuple[bool, ...] | None:
+    """`active=` as a static (num_joints,) tuple of bools, or None (all joints active).
+
+    Accepts a joint name, a sequence of joint names (coordinates of `robot.joint_names`), or a
+    boolean mask of shape (num_joints,). Unknown names raise KeyError with the closest ones.
+    """
+    if active is None:
+        return None
+    n = robot.num_joints
+    if isinstance(active, str):
+        active = [active]
+    if isinstance(active, np.ndarray | jax.Array) or (
+            isinstance(active, Sequence) and len(active) > 0
+            and all(isinstance(a, bool | np.bool_) for a in active)):
+        if isinstance(active, jax.core.Tracer):
+            raise ValueError("active: must be concrete (names or a boolean mask), not traced")
+        a = np.asarray(active)
+        if a.dtype != np.bool_:
+            raise ValueError(f"active: expected joint names or a boolean mask of shape ({n},), "
+                             f"got an array of dtype {a.dtype}")
+        if a.shape != (n,):
+            raise ValueError(f"active: expected a boolean mask of shape ({n},) for the {n} "
+                             f"coordinates of robot {robot.name!r}, got {a.shape}")
+        mask = tuple(bool(x) for x in a)
+    elif isinstance(active, Sequence) and all(isinstance(a, str) for a in active):
+        on = set()
+        for name in active:
+            if name not in robot.joint_names and name in robot.all_joint_names:
+                kind = robot.joint_info(name).kind
+                raise ValueError(f"active: joint {name!r} has no coordinate of its own "
+                                 f"({kind}{' or mimic' if kind != 'fixed' else ''}); "
+                                 f"coordinates: {list(robot.joint_names)}")
+            try:
+                on.add(robot.joint_index(name))
+            except KeyError as e:
+                raise KeyError(f"active: {e.args[0]}") from None
+        mask = tuple(i in on for i in range(n))
+    else:
+        raise ValueError(f"active: expected joint names or a boolean mask of shape ({n},), "
+                         f"got {active!r}")
+    if not any(mask):
+        raise ValueError("active: no joint is active, so there is nothing to solve for")
+    return None if all(mask) else mask
+
+
+def check_held(robot: Robot, q0: jax.Array, mask: tuple[bool, ...]) -> None:
+    """Concrete q0: the held (inactive) coordinates must be finite and within their limits."""
+    if isinstance(q0, jax.core.Tracer):
+        return
+    q = np.asarray(q0).reshape(-1, robot.num_joints)
+    lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
+    cont = np.asarray(robot.continuous)
+    for i, on in enumerate(mask):
+        if on:
+            continue
+        v = q[:, i]
+        name = robot.joint_names[i]
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"q0: held joint {name!r} is not finite")
+        if not cont[i] and (np.any(v < lo[i]) or np.any(v > hi[i])):
+            raise ValueError(f"q0: held joint {name!r} = {v[(v < lo[i]) | (v > hi[i])][0]:.6g} "
+                             f"is outside its limits [{lo[i]:.6g}, {hi[i]:.6g}]")
+
+
+# ---- reach bound -----------------------------------------------------------------------------
+
+
+def _travel(robot: Robot, j: int):
+    """Largest distance joint j's motion moves its child frame's origin (0 for rotations about
+    an axis through the joint origin), or inf where that is not bounded."""
+    info = robot.joints[j]
+    if info.kind == "fixed" or info.kind == "spherical" or is_pure_rotation(info.kind):
+        return 0.0
+    if info.kind != "prismatic":
+        return jnp.inf
+    i = info.q_index[0] if info.q_index else info.mimic
+    s, o = robot.q_scale[j], robot.q_offset[j]
+    return jnp.maximum(jnp.abs(s * robot.lower[i] + o), jnp.abs(s * robot.upper[i] + o))
+
+
+def reach_bounds(robot: Robot, links: tuple[int, ...]):
+    """(anchors (L, 3), reach (L,)): every configuration within the limits puts link l's
+    origin within reach[l] of anchors[l], the origin of its chain's first moving joint (fixed
+    in the world). A sum of placement lengths and prismatic travels along the chain: a bound,
+    tight for a chain stretched straight."""
+    dtype = robot.T_parent_joint.dtype
+    anchors, reaches = [], []
+    for link in links:
+        chain = [robot.link_joint[i] for i in robot.ancestors(link) if robot.link_joint[i] >= 0]
+        T = jnp.eye(4, dtype=dtype)
+        reach = jnp.zeros((), dtype)
+        moving = False
+        for j in chain:
+            info = robot.joints[j]
+            if not moving:
+                T = T @ robot.T_parent_joint[j]
+                if info.kind == "fixed":
+                    if info.has_post:
+                        T = T @ robot.T_joint_child[j]
+                    continue
+                moving, anchor = True, T[:3, 3]
+            else:
+                reach = reach + jnp.linalg.norm(robot.T_parent_joint[j][:3, 3])
+            reach = reach + _travel(robot, j)
+            if info.has_post:
+                reach = reach + jnp.linalg.norm(robot.T_joint_child[j][:3, 3])
+        if not moving:
+            anchor = T[:3, 3]
+        anchors.append(anchor)
+        reaches.append(jnp.asarray(reach, dtype))
+    return jnp.stack(anchors), jnp.stack(reaches)

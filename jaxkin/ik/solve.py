@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxkin.ik import gradient as _gradient
 from jaxkin.ik import implicit as _implicit
@@ -26,17 +27,36 @@ from jaxkin.ik import numerical as _numerical
 from jaxkin.ik import problem as P
 from jaxkin.model.robot import Robot
 
-__all__ = ["IKResult", "solve_ik"]
+__all__ = ["IKResult", "STATUS", "solve_ik", "solve_ik_path"]
 
 METHODS = ("lm", "newton", "gradient")
 
 
+STATUS = ("converged", "converged_singular", "unreachable", "singular", "max_iters")
+"""Names of the `IKResult.status` codes, by code:
+
+* 0 "converged": within the tolerances and the limits;
+* 1 "converged_singular": converged, at a configuration where the task Jacobian (over the
+  solved-for joints) is singular: smallest singular value below `SINGULAR_RATIO` times the
+  largest;
+* 2 "unreachable": not converged, and provably so: the target position is farther from the
+  origin of the chain's first moving joint than the chain's reach bound (`IKResult.reach`);
+* 3 "singular": not converged, stuck at a singular configuration (a stretched or folded arm
+  pulling towards the target);
+* 4 "max_iters": not converged within the iteration budget for another reason (a local
+  minimum, joint limits in the way, too few iterations).
+"""
+SINGULAR_RATIO = 1e-3
+"""sigma_min / sigma_max of the weighted task Jacobian below which a configuration is singular."""
+
+
 class IKResult(NamedTuple):
-    """Result of `solve_ik` (a pytree).
+    """Result of `solve_ik` and `solve_ik_path` (a pytree).
 
     Attributes:
         q: (..., num_joints) solution, always within the joint limits (continuous joints
-            wrapped to (-pi, pi]); the best configuration found where not successful.
+            wrapped to (-pi, pi]); the best configuration found where not successful. Joints
+            held by `active=` are exactly their `q0` values.
         success: (...) bool, every target link within `pos_tol` and `rot_tol` (over the axes
             with non-zero weight).
         position_error: (...) metres, or (..., L) for a list of links: |p - p_target| over the
@@ -44,6 +64,16 @@ class IKResult(NamedTuple):
         rotation_error: (...) or (..., L) radians: the angle of R_target^T R over the weighted
             axes.
         iterations: (...) int32, loop iterations the kept seed took (including re-seeds).
+        status: (...) int32 code saying why: an index into `STATUS` ("converged",
+            "converged_singular", "unreachable", "singular", "max_iters"); `reasons()` gives
+            the names and `describe()` a sentence.
+        residual: (..., 6) or (..., L, 6) the remaining error [rotation vector; position] in
+            each target's frame at q (unweighted, always finite).
+        target_distance: (...) or (..., L) metres from the origin of the link's first moving
+            joint (fixed in the world) to the target position.
+        reach: (...) or (..., L) metres, an upper bound on that distance over all
+            configurations within the limits (placement lengths and prismatic travels summed
+            along the chain; inf where a joint's motion is unbounded).
     """
 
     q: jax.Array
@@ -51,6 +81,40 @@ class IKResult(NamedTuple):
     position_error: jax.Array
     rotation_error: jax.Array
     iterations: jax.Array
+    status: jax.Array | None = None
+    residual: jax.Array | None = None
+    target_distance: jax.Array | None = None
+    reach: jax.Array | None = None
+
+    def reasons(self) -> np.ndarray:
+        """The status names, a NumPy array of str of the batch shape (host side)."""
+        return np.asarray(STATUS, dtype=object)[np.asarray(self.status)]
+
+    def describe(self, index=()) -> str:
+        """One sentence on one element (by batch index), e.g. "unreachable: target 4.10 m
+        from the first joint, reach at most 1.09 m" (host side)."""
+        index = index if isinstance(index, tuple) else (index,)
+        code = int(np.asarray(self.status)[index])
+        pos = np.atleast_1d(np.asarray(self.position_error)[index])
+        rot = np.atleast_1d(np.asarray(self.rotation_error)[index])
+        dist = np.atleast_1d(np.asarray(self.target_distance)[index])
+        reach = np.atleast_1d(np.asarray(self.reach)[index])
+        it = int(np.asarray(self.iterations)[index])
+        errs = f"position error {pos.max():.2e} m, rotation error {rot.max():.2e} rad"
+        if code == 0:
+            return f"converged in {it} iterations ({errs})"
+        if code == 1:
+            return (f"converged in {it} iterations ({errs}) to a singular configuration: "
+                    "the Jacobian loses rank there")
+        if code == 2:
+            k = int(np.argmax(dist - reach))
+            return (f"unreachable: target {dist[k]:.3g} m from the first moving joint, reach "
+                    f"at most {reach[k]:.3g} m (best: {errs})")
+        if code == 3:
+            return (f"not converged: stuck at a singular configuration after {it} iterations "
+                    f"({errs})")
+        return (f"not converged in {it} iterations ({errs}); a local minimum or joint limits "
+                "in the way: try more restarts or max_iters")
 
 
 def _centering(robot: Robot):
@@ -142,17 +206,42 @@ def _nearest_seeds(qs, f_pool, target, weights, restarts):
     return seeds, spares
 
 
-@functools.partial(
-    jax.jit,
-    static_argnames=("links", "method", "restarts", "pos_tol", "rot_tol", "max_iters",
-                     "attempt_iters", "nullspace", "nullspace_gain", "cost", "optimizer",
-                     "has_q0"),
-)
-def _solve(robot, target, weights, q0, key, pool, *, links, method, restarts, pos_tol, rot_tol,
-           max_iters, attempt_iters, nullspace, nullspace_gain, cost, optimizer, has_q0):
+def _loop(robot, tgt, links, q_init, weights, key, candidates, o):
+    """One batched solve of the flattened (N, ...) problem by o["method"]: (q, iters, r, J),
+    J the method's Jacobian at q (None for the gradient method)."""
+    rg = jax.lax.stop_gradient
+    if o["method"] == "gradient":
+        q_sol, iters = _gradient.gradient_loop(
+            rg(robot), rg(tgt), links, q_init, weights, cost=o["cost"],
+            optimizer=o["optimizer"], pos_tol=o["pos_tol"], rot_tol=o["rot_tol"],
+            max_iters=o["max_iters"], mask=o["mask"])
+        return q_sol, iters, P.residual(P.poses(rg(robot), q_sol, links), rg(tgt)), None
+    return _numerical.newton_loop(
+        rg(robot), rg(tgt), links, q_init, weights, key, method=o["method"],
+        pos_tol=o["pos_tol"], rot_tol=o["rot_tol"], max_iters=o["max_iters"],
+        attempt_iters=o["attempt_iters"],
+        nullspace=_secondary(o["nullspace"], rg(robot), links),
+        nullspace_gain=o["nullspace_gain"], candidates=candidates, mask=o["mask"])
+
+
+def _ok(robot, q, r, weights, o):
+    """(success, pos, rot) of flattened solutions q (N, n) with residuals r (N, L, 6)."""
+    lo, hi, wrap = P.limits(robot)
+    pos, rot = P.errors(r, weights[None])
+    # Continuous coordinates are wrapped by the solver (or held at q0 as given).
+    inside = jnp.all(wrap | ((q >= lo) & (q <= hi)), axis=-1)
+    return jnp.all((pos <= o["pos_tol"]) & (rot <= o["rot_tol"]), axis=-1) & inside, pos, rot
+
+
+def _seeded_solve(robot, target, weights, q0, key, pool, links, o, prefer_q0=False):
+    """Seeds (restarts per target), one loop over all of them, the best seed per target.
+
+    Returns q (B, n), iterations (B,) and the residual (B, L, 6) of the kept seeds.
+    """
     B, L = target.shape[:2]
     n = robot.num_joints
     dtype = target.dtype
+    restarts = o["restarts"]
     lo, hi, wrap = P.limits(robot)
     rg = jax.lax.stop_gradient
     k_seed, k_loop = jax.random.split(key)
@@ -161,35 +250,226 @@ def _solve(robot, target, weights, q0, key, pool, *, links, method, restarts, po
         seeds, candidates = _nearest_seeds(*pool, rg(target), weights, restarts)
     else:
         seeds = P.sample(k_seed, (B, restarts), lo, hi, dtype)
-    if has_q0:
+    if o["has_q0"]:
         seeds = seeds.at[:, 0].set(P.project(q0, lo, hi, wrap))
+    if o["mask"] is not None:  # held coordinates: exactly q0 in every seed
+        seeds = jnp.where(jnp.asarray(o["mask"]), seeds, q0[:, None])
     q_init = seeds.reshape(B * restarts, n)
     tgt = jnp.repeat(target, restarts, axis=0)
-    if method == "gradient":
-        q_sol, iters = _gradient.gradient_loop(
-            rg(robot), rg(tgt), links, q_init, weights, cost=cost, optimizer=optimizer,
-            pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters)
-        r = P.residual(P.poses(rg(robot), q_sol, links), rg(tgt))
-    else:
-        q_sol, iters, r = _numerical.newton_loop(
-            rg(robot), rg(tgt), links, q_init, weights, k_loop, method=method,
-            pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=attempt_iters,
-            nullspace=_secondary(nullspace, rg(robot), links), nullspace_gain=nullspace_gain,
-            candidates=candidates)
-    pos, rot = P.errors(r, weights[None])
-    inside = jnp.all((q_sol >= lo) & (q_sol <= hi), axis=-1)
-    ok = jnp.all((pos <= pos_tol) & (rot <= rot_tol), axis=-1) & inside
+    q_sol, iters, r, J = _loop(robot, tgt, links, q_init, weights, k_loop, candidates, o)
+    ok, _, _ = _ok(robot, q_sol, r, weights, o)
     c = 0.5 * jnp.sum((r * weights) ** 2, axis=(-1, -2))
     score = (~ok).astype(dtype) + c / (1.0 + c)
+    if prefer_q0:  # among converged seeds, the one nearest q0 (a path's continuity)
+        d = jnp.sum((q_sol - jnp.repeat(q0, restarts, axis=0)) ** 2, axis=-1)
+        score = jnp.where(ok, d / (1.0 + d) - 1.0, score)
     best = jnp.argmin(score.reshape(B, restarts), axis=-1)
 
     def pick(x):
         x = x.reshape(B, restarts, *x.shape[1:])
         return jnp.take_along_axis(x, best.reshape((B, 1) + (1,) * (x.ndim - 2)), axis=1)[:, 0]
 
-    q_best = pick(q_sol)
-    q_best = _implicit.attach(links, robot, target, weights, rg(q_best))
-    return q_best, pick(ok), pick(pos), pick(rot), pick(iters)
+    return pick(q_sol), pick(iters), pick(r), None if J is None else pick(J)
+
+
+def _singular(robot, q, J, target, links, weights, mask, rows):
+    """(N,) bool: the weighted task Jacobian (`rows` weighted axes) over the solved-for joints
+    is singular at q; J (N, L, 6, n) that Jacobian (unweighted), or None to evaluate it."""
+    if J is None:
+        _, J = P.residual_and_jacobian(robot, q, target, links)
+    N, L, _, n = J.shape
+    J = (J * weights[None, ..., None]).reshape(N, 6 * L, n)
+    cols = n if mask is None else int(sum(mask))
+    if mask is not None:
+        J = J * jnp.asarray(mask, J.dtype)
+    k = max(1, min(rows, cols, 6 * L))
+    sv = jnp.linalg.svd(J, compute_uv=False)  # (N, min(6L, n)), descending
+    return sv[:, k - 1] < SINGULAR_RATIO * sv[:, 0]
+
+
+def _finish(robot, target, weights, q, iters, r, J, links, o):
+    """Errors, success, status, reach and implicit gradients of flattened solutions."""
+    rg = jax.lax.stop_gradient
+    ok, pos, rot = _ok(rg(robot), q, r, weights, o)
+    anchors, reach = P.reach_bounds(rg(robot), links)            # (L, 3), (L,)
+    dist = jnp.linalg.norm(rg(target)[..., :3, 3] - anchors, axis=-1)  # (N, L)
+    weighs_pos = jnp.all(weights[:, 3:] > 0, axis=-1)             # (L,)
+    far = jnp.any(weighs_pos & (dist > reach + o["pos_tol"]), axis=-1)
+    sing = _singular(rg(robot), q, rg(J), rg(target), links, weights, o["mask"],
+                     o["task_rank"])
+    status = jnp.where(ok, jnp.where(sing, 1, 0),
+                       jnp.where(far, 2, jnp.where(sing, 3, 4))).astype(jnp.int32)
+    reach = jnp.broadcast_to(reach, dist.shape)
+    q = _implicit.attach(links, o["mask"], robot, target, weights, rg(q))
+    r = jnp.where(jnp.isfinite(r), r, jnp.finfo(r.dtype).max)
+    return q, ok, pos, rot, iters, status, r, dist, reach
+
+
+_STATIC = ("links", "o")
+
+
+@functools.partial(jax.jit, static_argnames=_STATIC)
+def _solve(robot, target, weights, q0, key, pool, *, links, o):
+    q, iters, r, J = _seeded_solve(robot, target, weights, q0, key, pool, links, o)
+    return _finish(robot, target, weights, q, iters, r, J, links, o)
+
+
+@functools.partial(jax.jit, static_argnames=_STATIC)
+def _solve_path(robot, target, weights, q0, key, pool, *, links, o):
+    """target (B, T, L, 4, 4): step 0 as `_solve` (preferring q0's branch where given), each
+    later step one seed, the previous step's solution, with re-seeding off."""
+    B, T = target.shape[:2]
+    k0, k_path = jax.random.split(key)
+    q, iters, r, J = _seeded_solve(robot, target[:, 0], weights, q0, k0, pool, links, o,
+                                   prefer_q0=o["has_q0"])
+    step_o = _Options(o, restarts=1, attempt_iters=o["max_iters"], has_q0=True)
+
+    def step(q_prev, xs):
+        tgt_t, k_t = xs
+        q_t, it_t, r_t, J_t = _loop(robot, tgt_t, links, q_prev, weights, k_t, None, step_o)
+        return q_t, (q_t, it_t, r_t, J_t)
+
+    keys = jax.random.split(k_path, T - 1)
+    _, rest = jax.lax.scan(step, q, (jnp.swapaxes(target[:, 1:], 0, 1), keys))
+
+    def join(first, later):  # (B, ...) and (T - 1, B, ...) -> (B * T, ...)
+        if first is None:
+            return None
+        both = jnp.concatenate([first[:, None], jnp.swapaxes(later, 0, 1)], axis=1)
+        return both.reshape(B * T, *first.shape[1:])
+
+    qs, its, rs, Js = (join(a, b) for a, b in zip((q, iters, r, J), rest, strict=True))
+    return _finish(robot, target.reshape(B * T, *target.shape[2:]), weights, qs, its, rs, Js,
+                   links, o)
+
+
+class _Options(tuple):
+    """Hashable static options of one solve (a jit static argument), read like a dict."""
+
+    def __new__(cls, base=(), **changes):
+        d = dict(base.items() if isinstance(base, _Options) else base)
+        d.update(changes)
+        return super().__new__(cls, tuple(sorted(d.items(), key=lambda kv: kv[0])))
+
+    def items(self):
+        return iter(self)
+
+    def __getitem__(self, name):
+        for k, v in tuple.__iter__(self):
+            if k == name:
+                return v
+        raise KeyError(name)
+
+
+def _prepare(robot, target, link, *, key, q0, active, restarts, method, pos_tol, rot_tol,
+             max_iters, attempt_iters, weights, nullspace, nullspace_gain, cost, optimizer,
+             seed_pool):
+    """Every check of the options, at trace time: (robot in the working dtype, links, single,
+    targets (B, L, 4, 4), weights, q0 (B, n), key, pool inputs, options, batch shape)."""
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
+    if (cost is not None or optimizer is not None) and method != "gradient":
+        raise ValueError("cost= and optimizer= apply to method='gradient' only")
+    if method == "gradient" and nullspace is not None:
+        raise ValueError("nullspace= applies to method='lm' or 'newton'; with "
+                         "method='gradient' put the secondary objective in cost=")
+    if method == "gradient" and attempt_iters is not None:
+        raise ValueError("attempt_iters= applies to method='lm' or 'newton' (the gradient "
+                         "method does not re-seed)")
+    if cost is not None and not callable(cost):
+        raise ValueError(f"cost: expected a callable cost(robot, q), got {cost!r}")
+    if not (nullspace is None or nullspace in ("centering", "manipulability")
+            or callable(nullspace)):
+        raise ValueError(f"nullspace: expected None, 'centering', 'manipulability' or a "
+                         f"callable cost(robot, q), got {nullspace!r}")
+    restarts = P.check_count("restarts", restarts, 1)
+    pos_tol = P.check_positive("pos_tol", pos_tol, "metres")
+    rot_tol = P.check_positive("rot_tol", rot_tol, "radians")
+    nullspace_gain = float(nullspace_gain)
+    if not (np.isfinite(nullspace_gain) and nullspace_gain >= 0):
+        raise ValueError(f"nullspace_gain: expected a number >= 0, got {nullspace_gain!r}")
+    if max_iters is None:
+        max_iters = 1000 if method == "gradient" else 100
+    max_iters = P.check_count("max_iters", max_iters, 1)
+    attempt_iters = P.check_count("attempt_iters", 15 if attempt_iters is None
+                                  else attempt_iters, 1)
+    seed_pool = P.check_count("seed_pool", seed_pool, 0)
+    mask = P.parse_active(robot, active)
+    if mask is not None and q0 is None:
+        raise ValueError("active: the joints left out are held at q0, so q0 is required")
+    if q0 is not None:
+        q0 = jnp.asarray(q0)
+        if q0.ndim == 0 or q0.shape[-1] != robot.num_joints:
+            raise ValueError(
+                f"q0: expected shape (..., {robot.num_joints}) or ({robot.num_joints},) for the "
+                f"{robot.num_joints} coordinates of robot {robot.name!r}, got {tuple(q0.shape)}")
+        if not isinstance(q0, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(q0))):
+            raise ValueError("q0: not finite")
+    links, single = P.parse_links(robot, link)
+    t_batch = jnp.shape(target)[:-2] if single else jnp.shape(target)[:-3]
+    if q0 is not None and len(jnp.shape(target)) >= (2 if single else 3):
+        try:
+            ok = np.broadcast_shapes(q0.shape[:-1], t_batch) == tuple(t_batch)
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(f"q0: batch shape {tuple(q0.shape[:-1])} does not broadcast to "
+                             f"the targets' batch shape {tuple(t_batch)}")
+    robot_c, links, single, tgt, w, q0b, batch = P.prepare(robot, target, link, weights, q0)
+    if mask is not None:
+        P.check_held(robot, q0b, mask)
+    if key is None:
+        key = jax.random.PRNGKey(0)
+    has_q0 = q0b is not None
+    q0_arg = q0b if has_q0 else jnp.zeros((tgt.shape[0], robot.num_joints), tgt.dtype)
+    rank = 6 * len(links)  # rows of the task: the axes with non-zero weight
+    if not isinstance(w, jax.core.Tracer):
+        rank = int(np.sum(np.asarray(w) > 0))
+    o = _Options(method=method, restarts=restarts, task_rank=rank, pos_tol=pos_tol, rot_tol=rot_tol,
+                 max_iters=max_iters, attempt_iters=attempt_iters, nullspace=nullspace,
+                 nullspace_gain=nullspace_gain, cost=cost, optimizer=optimizer,
+                 has_q0=has_q0, mask=mask)
+    return robot_c, links, single, tgt, w, q0_arg, key, seed_pool, o, batch
+
+
+def _pool(robot_c, w, key, q0, links, seed_pool, mask):
+    """The seed pool for `_nearest_seeds`, or None; held coordinates at the first q0."""
+    if seed_pool == 0:
+        return None, key
+    k_pool, key = jax.random.split(key)
+    rg = jax.lax.stop_gradient
+    if mask is None:
+        return _seed_pool(rg(robot_c), w, k_pool, links=links, pool=seed_pool), key
+    return _seed_pool_held(rg(robot_c), w, k_pool, rg(q0[0]), links=links, pool=seed_pool,
+                           mask=mask), key
+
+
+@functools.partial(jax.jit, static_argnames=("links", "pool", "mask"))
+def _seed_pool_held(robot, weights, key, q_held, *, links, pool, mask):
+    """`_seed_pool` with the coordinates outside `mask` at q_held."""
+    lo, hi, _ = P.limits(robot)
+    qs = jnp.where(jnp.asarray(mask), P.sample(key, (pool,), lo, hi, robot.dtype), q_held)
+    return qs, _pose_features(P.poses(robot, qs, links), weights)
+
+
+def _result(out, batch, single, L, n, dtype=None) -> IKResult:
+    q, ok, pos, rot, iters, status, r, dist, reach = out
+    shape_l = batch if single else (*batch, L)
+    return IKResult(
+        q=q.reshape(*batch, n), success=ok.reshape(batch), position_error=pos.reshape(shape_l),
+        rotation_error=rot.reshape(shape_l), iterations=iters.reshape(batch),
+        status=status.reshape(batch), residual=r.reshape(*shape_l, 6),
+        target_distance=dist.reshape(shape_l), reach=reach.reshape(shape_l))
+
+
+def _empty(batch, single, L, n, dtype) -> IKResult:
+    shape_l = batch if single else (*batch, L)
+    z = jnp.zeros(shape_l, dtype)
+    return IKResult(q=jnp.zeros((*batch, n), dtype), success=jnp.zeros(batch, bool),
+                    position_error=z, rotation_error=z,
+                    iterations=jnp.zeros(batch, jnp.int32),
+                    status=jnp.zeros(batch, jnp.int32), residual=jnp.zeros((*shape_l, 6), dtype),
+                    target_distance=z, reach=z)
 
 
 def solve_ik(
@@ -199,6 +479,7 @@ def solve_ik(
     *,
     key: jax.Array | None = None,
     q0=None,
+    active=None,
     restarts: int = 2,
     method: str = "lm",
     pos_tol: float = 1e-6,
@@ -222,80 +503,133 @@ def solve_ik(
         link: a link name/index, or a list of them (several links with their own targets,
             e.g. both hands of a humanoid); default the robot's tip link (`Robot.tip_link`).
         key: PRNG key for the random seeds and re-seeds (default PRNGKey(0)).
-        q0: (..., num_joints) or (num_joints,) initial guess, used as the first seed.
+        q0: (..., num_joints) or (num_joints,) initial guess, used as the first seed; its
+            batch shape must broadcast to the targets'.
+        active: the joints to solve for, as joint names (of `robot.joint_names`) or a boolean
+            mask of shape (num_joints,); the others are held exactly at `q0` (required then,
+            and its held values must lie within their limits): a fixed torso, a locked wrist,
+            a gripper's fingers. Default: all joints. Unknown names raise KeyError with the
+            closest names. With a batched q0, seeds are matched to targets with the held
+            joints at the first q0.
         restarts: seeds per target solved side by side; the best is kept.
         method: "lm" (Levenberg-Marquardt with adaptive damping; default and fastest),
             "newton" (MR 6.2: body twist error and the Jacobian pseudo-inverse) or
             "gradient" (an optax optimiser on the weighted pose error plus `cost`).
-        pos_tol, rot_tol: success thresholds in metres and radians (per link).
-        max_iters: iteration cap of the batch loop (default 100 for lm/newton, 1000 for
+        pos_tol, rot_tol: success thresholds in metres and radians (per link), > 0.
+        max_iters: iteration cap of the batch loop, >= 1 (default 100 for lm/newton, 1000 for
             gradient).
         attempt_iters: iterations one seed may take before it is re-seeded in place
-            (default 15; pass max_iters to disable re-seeding).
+            (default 15; pass max_iters to disable re-seeding). lm/newton only.
         weights: (6,) or (L, 6) non-negative weights [rot x, y, z, pos x, y, z] on the
             residual in each target's frame: [0,0,0,1,1,1] is position-only IK,
             [1,1,1,0,0,0] orientation-only, [1,1,0,1,1,1] leaves rotation about the target's
-            z axis free. Zero-weight axes are ignored by the success test too.
-        nullspace: secondary objective for redundant arms, minimised in the null space of the
-            task Jacobian so the primary task is not disturbed: "centering" (distance from the
-            middle of the limits), "manipulability" (maximises Yoshikawa's measure of the
-            first link) or a callable cost(robot, q) on one configuration. Elements then
-            keep iterating after they reach the tolerance until the null-space step is small.
-        nullspace_gain: step size on the secondary gradient (null-space steps are capped at
-            0.05 rad per coordinate and iteration).
+            z axis free. Zero-weight axes are ignored by the success test too, so a link
+            whose weights are all zero is refused (any configuration would reach it).
+        nullspace: secondary objective for redundant arms (lm/newton), minimised in the null
+            space of the task Jacobian so the primary task is not disturbed: "centering"
+            (distance from the middle of the limits), "manipulability" (maximises Yoshikawa's
+            measure of the first link) or a callable cost(robot, q) on one configuration.
+            Elements then keep iterating after they reach the tolerance until the null-space
+            step is small.
+        nullspace_gain: step size (>= 0) on the secondary gradient (null-space steps are capped
+            at 0.05 rad per coordinate and iteration).
         cost: method="gradient" only: a callable cost(robot, q) -> scalar on one
             configuration, added to the pose error.
         optimizer: method="gradient" only: an optax GradientTransformation (default
             `optax.lbfgs()`, L-BFGS with a zoom line search).
-        seed_pool: size of the pool of uniform samples (drawn from `key`) whose FK poses are
-            matched to each target to choose its seeds and re-seeds, nearest first; 0 seeds
-            with plain uniform samples.
+        seed_pool: size (>= 0) of the pool of uniform samples (drawn from `key`) whose FK
+            poses are matched to each target to choose its seeds and re-seeds, nearest first;
+            0 seeds with plain uniform samples.
     Returns:
         IKResult; see its docstring. Never NaN; unreachable and singular targets return
-        success False with the best residual found.
+        success False with the best residual found, and `status` says why
+        (`IKResult.describe()` in words).
     Raises:
-        ValueError: bad target shape, not a rigid transform, bad weights or options;
-        KeyError: unknown link (with the closest names).
+        ValueError: bad target shape, not a rigid transform, bad weights or options (every
+        option is checked before anything is traced);
+        KeyError: unknown link or joint name (with the closest names).
     """
-    if method not in METHODS:
-        raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
-    if (cost is not None or optimizer is not None) and method != "gradient":
-        raise ValueError("cost= and optimizer= apply to method='gradient' only")
-    if int(restarts) < 1:
-        raise ValueError(f"restarts: expected >= 1, got {restarts}")
-    robot_c, links, single, tgt, w, q0b, batch = P.prepare(robot, target, link, weights, q0)
+    robot_c, links, single, tgt, w, q0_arg, key, seed_pool, o, batch = _prepare(
+        robot, target, link, key=key, q0=q0, active=active, restarts=restarts, method=method,
+        pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=attempt_iters,
+        weights=weights, nullspace=nullspace, nullspace_gain=nullspace_gain, cost=cost,
+        optimizer=optimizer, seed_pool=seed_pool)
+    n, L = robot.num_joints, len(links)
     if tgt.shape[0] == 0:  # an empty batch of targets: empty results, as FK does
-        empty = jnp.zeros(batch if single else (*batch, len(links)), tgt.dtype)
-        return IKResult(q=jnp.zeros((*batch, robot.num_joints), tgt.dtype),
-                        success=jnp.zeros(batch, bool), position_error=empty,
-                        rotation_error=empty, iterations=jnp.zeros(batch, jnp.int32))
-    if max_iters is None:
-        max_iters = 1000 if method == "gradient" else 100
-    if attempt_iters is None:
-        attempt_iters = 15
-    if key is None:
-        key = jax.random.PRNGKey(0)
-    if not (nullspace is None or nullspace in ("centering", "manipulability")
-            or callable(nullspace)):
-        raise ValueError(f"nullspace: expected None, 'centering', 'manipulability' or a "
-                         f"callable cost(robot, q), got {nullspace!r}")
-    has_q0 = q0b is not None
-    q0_arg = q0b if has_q0 else jnp.zeros((tgt.shape[0], robot.num_joints), tgt.dtype)
-    k_pool, key = jax.random.split(key)
-    pool = None
-    if seed_pool > 0:
-        pool = _seed_pool(jax.lax.stop_gradient(robot_c), w, k_pool, links=links,
-                          pool=int(seed_pool))
-    q, ok, pos, rot, iters = _solve(
-        robot_c, tgt, w, q0_arg, key, pool, links=links, method=method, restarts=int(restarts),
-        pos_tol=float(pos_tol), rot_tol=float(rot_tol), max_iters=int(max_iters),
-        attempt_iters=int(attempt_iters), nullspace=nullspace,
-        nullspace_gain=float(nullspace_gain), cost=cost, optimizer=optimizer, has_q0=has_q0)
-    shape_l = batch if single else (*batch, len(links))
-    return IKResult(
-        q=q.reshape(*batch, robot.num_joints),
-        success=ok.reshape(batch),
-        position_error=pos.reshape(shape_l),
-        rotation_error=rot.reshape(shape_l),
-        iterations=iters.reshape(batch),
-    )
+        return _empty(batch, single, L, n, tgt.dtype)
+    pool, key = _pool(robot_c, w, key, q0_arg, links, seed_pool, o["mask"])
+    out = _solve(robot_c, tgt, w, q0_arg, key, pool, links=links, o=o)
+    return _result(out, batch, single, L, n)
+
+
+def solve_ik_path(
+    robot: Robot,
+    targets,
+    link=None,
+    *,
+    key: jax.Array | None = None,
+    q0=None,
+    active=None,
+    restarts: int = 2,
+    method: str = "lm",
+    pos_tol: float = 1e-6,
+    rot_tol: float = 1e-5,
+    max_iters: int | None = None,
+    weights=None,
+    nullspace: str | Callable | None = None,
+    nullspace_gain: float = 5.0,
+    cost: Callable | None = None,
+    optimizer=None,
+    seed_pool: int = 2048,
+) -> IKResult:
+    """IK along paths of targets: each step seeded from the previous step's solution.
+
+        res = jaxkin.solve_ik_path(robot, T_path, "ee", q0=q_now)   # T_path (T, 4, 4)
+        res.q                                                       # (T, num_joints)
+
+    The first step is solved as `solve_ik` does (its `restarts` seeds; `q0` first, and the
+    converged seed nearest q0 is kept, so the path starts on the branch of the configuration
+    the robot is in). Every later step starts from the step before's solution alone, with
+    re-seeding off, so the path follows one continuous branch: for targets sampled finely
+    along a smooth path, consecutive solutions differ by about J^+ (the pose step). A step
+    that does not converge keeps its best configuration and the next step starts from it.
+    The steps run in one `lax.scan`, compiled once, batched over any leading axes.
+
+    Args:
+        robot: the robot.
+        targets: (..., T, 4, 4) for a single link, or (..., T, L, 4, 4) for a list of L
+            links: T >= 1 poses per path; leading axes are independent paths.
+        link, key, active, restarts, method, pos_tol, rot_tol, max_iters, weights, nullspace,
+            nullspace_gain, cost, optimizer, seed_pool: as for `solve_ik` (restarts and
+            seed_pool apply to the first step).
+        q0: (..., num_joints) or (num_joints,), one configuration per path: the first seed of
+            the first step, and the values held by `active=`.
+    Returns:
+        IKResult with batch shape (..., T); `iterations` per step.
+    """
+    single = P.parse_links(robot, link)[1]
+    t_shape = jnp.shape(targets)
+    lead = 3 if single else 4
+    if len(t_shape) < lead or t_shape[-lead] < 1:
+        want = "(..., T, 4, 4)" if single else "(..., T, L, 4, 4)"
+        raise ValueError(f"targets: expected shape {want} with T >= 1 poses along each path, "
+                         f"got {tuple(t_shape)}")
+    paths, T = t_shape[:-lead], t_shape[-lead]
+    if q0 is not None:
+        q0 = jnp.asarray(q0)
+        if q0.ndim >= 1 and q0.shape[-1] == robot.num_joints:
+            q0 = q0[..., None, :]  # one per path, broadcast along the steps
+    robot_c, links, single, tgt, w, q0_arg, key, seed_pool, o, batch = _prepare(
+        robot, targets, link, key=key, q0=q0, active=active, restarts=restarts, method=method,
+        pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=None,
+        weights=weights, nullspace=nullspace, nullspace_gain=nullspace_gain, cost=cost,
+        optimizer=optimizer, seed_pool=seed_pool)
+    n, L = robot.num_joints, len(links)
+    if tgt.shape[0] == 0:
+        return _empty(batch, single, L, n, tgt.dtype)
+    B = tgt.shape[0] // T
+    tgt = tgt.reshape(B, T, L, 4, 4)
+    q0_first = q0_arg.reshape(B, T, n)[:, 0]
+    pool, key = _pool(robot_c, w, key, q0_first, links, seed_pool, o["mask"])
+    out = _solve_path(robot_c, tgt, w, q0_first, key, pool, links=links, o=o)
+    return _result(out, (*paths, T), single, L, n)
