@@ -15,8 +15,12 @@ whole cost with respect to all 7 T joint values at once. optax Adam takes the st
 each one `optax.projections.projection_box` puts the waypoints back inside the joint limits
 (shrunk by a small margin), so limits hold by construction, not by penalty.
 
-The path starts as the ready pose repeated T times (the tool motionless, up to 2 r from most
-of the circle) and the optimiser bends it onto the circle: by default a horizontal circle of
+The path starts from `jaxkin.solve_ik_path` on the circle's poses: one IK solve per waypoint,
+each seeded from the one before (the first from the ready pose), so the start is already on
+the circle and on one continuous branch; the optimiser then smooths it and keeps it away from
+singularities (``--init ready`` starts instead from the ready pose repeated T times, the tool
+motionless, up to 2 r from most of the circle, and the optimiser has to bend it onto the
+circle). By default the circle is a horizontal circle of
 radius 0.2 m at the height of the ready pose, centred at x = 0.45 m, where the barrier is a
 guard that hardly acts (mu stays near its ready-pose value 0.08). To see it work, reach
 farther: with ``--center-x 0.5 --radius 0.25`` (out to x = 0.75 m, where the arm straightens)
@@ -124,6 +128,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--mu-safe", type=float, default=0.06,
                         help="manipulability below which the barrier acts")
     parser.add_argument("--no-barrier", action="store_true", help="drop the barrier term")
+    parser.add_argument("--init", choices=("ik", "ready"), default="ik",
+                        help="initial path: IK along the circle (solve_ik_path) or the ready "
+                             "pose repeated")
     parser.add_argument("--small", action="store_true", help="32 waypoints, 800 steps")
     args = parser.parse_args(argv)
     if args.small:
@@ -146,6 +153,16 @@ def main(argv=None) -> dict:
     upper = jnp.asarray(np.asarray(robot.upper) - LIMIT_MARGIN, dtype)
     Q0 = jnp.asarray(np.broadcast_to(np.asarray(Q_READY), (args.waypoints, robot.num_joints)),
                      dtype)
+    ik_seconds, ik_solved = 0.0, 0
+    if args.init == "ik":
+        T_d = jnp.asarray(np.broadcast_to(np.eye(4), (args.waypoints, 4, 4)).copy(), dtype)
+        T_d = T_d.at[:, :3, :3].set(R_d).at[:, :3, 3].set(p_d)
+        t0 = time.perf_counter()
+        path = jax.block_until_ready(jaxkin.solve_ik_path(robot, T_d, link, q0=q_ready,
+                                                          pos_tol=1e-5, rot_tol=1e-4))
+        ik_seconds, ik_solved = time.perf_counter() - t0, int(path.success.sum())
+        # Inside the optimiser's box (the limits less the margin), where it starts.
+        Q0 = jnp.clip(path.q, lower, upper)
 
     run = jax.jit(optimise, static_argnames=("cost", "steps", "lr"))
     t0 = time.perf_counter()
@@ -163,6 +180,9 @@ def main(argv=None) -> dict:
     print(f"Panda trajectory optimisation: {args.waypoints} waypoints, circle r = "
           f"{args.radius} m around {np.round(center, 3)}, {args.steps} projected "
           f"Adam steps ({str(jnp.dtype(dtype))}, {seconds:.1f} s incl. compile)")
+    if args.init == "ik":
+        print(f"initial path: solve_ik_path, {ik_solved}/{args.waypoints} waypoints solved "
+              f"({ik_seconds:.1f} s incl. compile)")
     print(f"barrier: {'off' if args.no_barrier else f'mu_safe = {args.mu_safe}'}; cost "
           f"{costs[0]:.4g} -> {costs[-1]:.4g}")
     rows = [
@@ -181,6 +201,7 @@ def main(argv=None) -> dict:
     return {"dtype": str(jnp.dtype(dtype)), "waypoints": args.waypoints, "steps": args.steps,
             "barrier": not args.no_barrier, "mu_safe": args.mu_safe, "initial": before,
             "final_cost": float(costs[-1]), "all_finite": bool(np.isfinite(costs).all()),
+            "init": args.init, "ik_solved": ik_solved,
             "seconds": seconds, **after}
 
 

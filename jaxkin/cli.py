@@ -443,6 +443,8 @@ def ik(args) -> dict:
         "robot": robot.name, "link": link, "target": _pose_dict(T, T_dtype),
         "q": _num(q, dtype), "joint_names": list(robot.joint_names),
         "success": bool(res.success),
+        "status": res.reasons().item(), "reason": res.describe(),
+        "target_distance": _num(res.target_distance, dtype), "reach": _num(res.reach, dtype),
         "position_error": _num(res.position_error, dtype),
         "rotation_error": _num(res.rotation_error, dtype),
         "pos_tol": args.pos_tol, "rot_tol": args.rot_tol,
@@ -460,6 +462,8 @@ def _print_ik(r: dict) -> None:
           f"iterations ({r['seconds']:.2f} s): position error {r['position_error']:.2e} m, "
           f"rotation error {r['rotation_error']:.2e} rad (tolerances "
           f"{r['pos_tol']:g} m, {r['rot_tol']:g} rad)")
+    if not r["success"] or r["status"] != "converged":
+        print(f"  {r['reason']}")
     print(f"  q = [{', '.join(f'{v:.6f}' for v in r['q'])}]")
 
 

@@ -119,6 +119,8 @@ def test_ik_reaches_the_target_with_continuous_angles_wrapped(runs):
     r = _json(runs, "ik")
     _, _, T_ik = runs
     assert r["success"] and r["position_error"] < 1e-4 and r["link"] == "castor_wheel"
+    assert r["status"] in ("converged", "converged_singular") and r["reason"].startswith("conv")
+    assert r["target_distance"] <= r["reach"] + 1e-4  # a reachable target is within reach
     q = np.asarray(r["q"])
     robot = jaxkin.load_urdf(CONTINUOUS)
     assert all(robot.continuous) and np.all(q > -np.pi) and np.all(q <= np.pi)

@@ -64,8 +64,11 @@ def test_trajectory_optimisation_tracks_the_circle_inside_limits(capsys):
     s = module.main(["--small"])
     assert "min manipulability" in capsys.readouterr().out
     assert s["all_finite"] and s["barrier"]
-    # The start (ready pose repeated) is 0.1-0.4 m off the circle.
-    assert s["initial"]["max_position_error"] > 0.2
+    # The start (solve_ik_path along the circle from the ready pose) is on it already: every
+    # waypoint solved (to 1e-5 m), and inside the limits.
+    assert s["init"] == "ik" and s["ik_solved"] == s["waypoints"]
+    assert s["initial"]["max_position_error"] < 2e-5
+    assert s["initial"]["limit_violation"] == 0.0
     assert s["max_position_error"] < 3e-3 and s["rms_position_error"] < 1e-3
     assert s["max_rotation_error"] < 0.02
     # Projection keeps every waypoint at least LIMIT_MARGIN inside the limits.

@@ -179,7 +179,7 @@ def test_stretched_planar_arm_reports_a_singular_configuration():
     T[2:, 0, 3] += np.array([0.5, 0.001])  # beyond the tip at full reach
     q0 = jnp.array([[1e-3, 0.0, 0.0], [0.0, 0.0, 0.0], [0.3, -0.5, 0.4], [0.3, -0.5, 0.4]])
     w = jnp.array([0.0, 0.0, 1.0, 1.0, 1.0, 1.0])  # rotation about z and the position
-    res = jaxkin.solve_ik(robot, T, link, q0=q0, restarts=1, weights=w)
+    res = jaxkin.solve_ik(robot, T, link, q0=q0, restarts=1, weights=w, seed_pool=0)
     names = res.reasons()
     assert names[1] == "converged_singular" and bool(res.success[1])
     assert names[0] in ("converged_singular", "singular")
@@ -233,3 +233,15 @@ def test_path_follows_a_smooth_path_without_branch_flips():
     assert ratio <= 3.0 * ratio_true, (ratio, ratio_true)
     assert {STATUS[int(c)] for c in np.asarray(res.status).ravel()} <= {
         "converged", "converged_singular"}
+
+
+def test_inverse_trace_matches_numpy():
+    from jaxkin.ik import linalg
+
+    X = np.random.default_rng(5).normal(size=(6, 6, 7))
+    A = X @ np.swapaxes(X, -1, -2)
+    A[0] = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 1e-14])  # nearly singular: huge but finite
+    got = np.asarray(linalg.inverse_trace(jnp.asarray(A)))
+    np.testing.assert_allclose(got[1:], np.trace(np.linalg.inv(A[1:]), axis1=1, axis2=2),
+                               rtol=1e-9)
+    assert np.isfinite(got[0]) and got[0] > 1e13

@@ -84,3 +84,35 @@ def nullspace_apply(J: jax.Array, v: jax.Array, eps) -> jax.Array:
     m = J.shape[-2]
     A = gram(J, rows=True) + eps * jnp.eye(m, dtype=J.dtype)
     return v - rmatvec(J, spd_solve(A, matvec(J, v)))
+
+
+def inverse_trace(A: jax.Array) -> jax.Array:
+    """trace(A^-1) for symmetric positive semi-definite A (N, k, k), k <= 12 unrolled.
+
+    By the Cholesky factor: trace(A^-1) = |L^-1|_F^2. Pivots are floored at the dtype's tiny
+    value, so a singular A gives a huge finite value. 1 / trace(A^-1) is within a factor k of
+    A's smallest eigenvalue (from below).
+    """
+    k = A.shape[-1]
+    if k > _UNROLL_MAX:
+        eye = jnp.broadcast_to(jnp.eye(k, dtype=A.dtype), A.shape)
+        tiny = jnp.finfo(A.dtype).tiny
+        c = jnp.linalg.cholesky(A + tiny * eye)
+        X = jax.scipy.linalg.solve_triangular(c, eye, lower=True)
+        return jnp.sum(jnp.where(jnp.isfinite(X), X, jnp.finfo(A.dtype).max) ** 2, (-1, -2))
+    tiny = jnp.finfo(A.dtype).tiny
+    L = [[None] * k for _ in range(k)]
+    inv = [None] * k
+    for j in range(k):
+        s = A[:, j, j] - sum(L[j][p] * L[j][p] for p in range(j))
+        d = jnp.sqrt(jnp.maximum(s, tiny))
+        inv[j] = 1.0 / d
+        for i in range(j + 1, k):
+            L[i][j] = (A[:, i, j] - sum(L[i][p] * L[j][p] for p in range(j))) * inv[j]
+    total = 0.0
+    for j in range(k):  # column j of L^-1, by forward substitution
+        x = {j: inv[j]}
+        for i in range(j + 1, k):
+            x[i] = -sum(L[i][p] * x[p] for p in range(j, i)) * inv[i]
+        total = total + sum(v * v for v in x.values())
+    return total

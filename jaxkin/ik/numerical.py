@@ -99,17 +99,20 @@ def newton_loop(
     pos_tol: float,
     rot_tol: float,
     max_iters: int,
-    attempt_iters: int,
+    attempt_iters: int | jax.Array,
     nullspace=None,  # (value, gradient) of a secondary cost on (N, n) batches
     nullspace_gain: float = 5.0,
     candidates: jax.Array | None = None,
     mask: tuple[bool, ...] | None = None,
+    reseed: bool | jax.Array = True,
 ):
     """Run LM or NR on a flattened batch: target (N, L, 4, 4), q_init (N, n).
 
     Re-seeds take `candidates` (N, S, n) in order while they last, then uniform samples.
     With a joint `mask` (n,) (True: solved for), the other coordinates keep their values in
     q_init exactly: their Jacobian columns and steps are zero and re-seeds leave them alone.
+    `attempt_iters` and `reseed` (False: an element never leaves its seed's basin, as a path
+    step needs) may be traced, so one compiled loop serves both.
 
     Returns q (N, n), iterations (N,) int32, the residual (N, L, 6) at q and the method's
     Jacobian there (N, L, 6, n): of the residual for LM, the body Jacobian for NR.
@@ -124,6 +127,7 @@ def newton_loop(
     lam_min, lam_max = jnp.asarray(1e-9 if f64 else 1e-6, dtype), jnp.asarray(1e4, dtype)
     pinv_eps = jnp.asarray(1e-12 if f64 else 1e-7, dtype)
     on = None if mask is None else jnp.asarray(mask)
+    reseed_on = jnp.asarray(reseed)
 
     def evaluate(q):
         return _evaluate(robot, q, target, links, method)
@@ -185,7 +189,8 @@ def newton_loop(
 
     def body(s: _State):
         key, sub = jax.random.split(s.key)
-        reseed = ~s.done & ~s.conv & ((s.attempt >= attempt_iters) | (s.lam >= lam_max))
+        reseed = (reseed_on & ~s.done & ~s.conv
+                  & ((s.attempt >= attempt_iters) | (s.lam >= lam_max)))
         dq, ns_step = step(s)
         q_step = P.project(s.q + dq, lo, hi, wrap)
         q_rand = P.sample(sub, (N,), lo, hi, dtype)

@@ -23,6 +23,7 @@ import numpy as np
 
 from jaxkin.ik import gradient as _gradient
 from jaxkin.ik import implicit as _implicit
+from jaxkin.ik import linalg
 from jaxkin.ik import numerical as _numerical
 from jaxkin.ik import problem as P
 from jaxkin.model.robot import Robot
@@ -47,7 +48,9 @@ STATUS = ("converged", "converged_singular", "unreachable", "singular", "max_ite
   minimum, joint limits in the way, too few iterations).
 """
 SINGULAR_RATIO = 1e-3
-"""sigma_min / sigma_max of the weighted task Jacobian below which a configuration is singular."""
+"""sigma_min / sigma_max of the weighted task Jacobian (over the solved-for joints and the
+weighted axes) below which a configuration is singular (estimated within a factor of the
+task's size, see `_singular`)."""
 
 
 class IKResult(NamedTuple):
@@ -206,7 +209,7 @@ def _nearest_seeds(qs, f_pool, target, weights, restarts):
     return seeds, spares
 
 
-def _loop(robot, tgt, links, q_init, weights, key, candidates, o):
+def _loop(robot, tgt, links, q_init, weights, key, candidates, o, attempt=None, reseed=True):
     """One batched solve of the flattened (N, ...) problem by o["method"]: (q, iters, r, J),
     J the method's Jacobian at q (None for the gradient method)."""
     rg = jax.lax.stop_gradient
@@ -219,9 +222,10 @@ def _loop(robot, tgt, links, q_init, weights, key, candidates, o):
     return _numerical.newton_loop(
         rg(robot), rg(tgt), links, q_init, weights, key, method=o["method"],
         pos_tol=o["pos_tol"], rot_tol=o["rot_tol"], max_iters=o["max_iters"],
-        attempt_iters=o["attempt_iters"],
+        attempt_iters=o["attempt_iters"] if attempt is None else attempt,
         nullspace=_secondary(o["nullspace"], rg(robot), links),
-        nullspace_gain=o["nullspace_gain"], candidates=candidates, mask=o["mask"])
+        nullspace_gain=o["nullspace_gain"], candidates=candidates, mask=o["mask"],
+        reseed=reseed)
 
 
 def _ok(robot, q, r, weights, o):
@@ -233,7 +237,7 @@ def _ok(robot, q, r, weights, o):
     return jnp.all((pos <= o["pos_tol"]) & (rot <= o["rot_tol"]), axis=-1) & inside, pos, rot
 
 
-def _seeded_solve(robot, target, weights, q0, key, pool, links, o, prefer_q0=False):
+def _seeded_solve(robot, target, weights, q0, key, pool, links, o):
     """Seeds (restarts per target), one loop over all of them, the best seed per target.
 
     Returns q (B, n), iterations (B,) and the residual (B, L, 6) of the kept seeds.
@@ -260,9 +264,6 @@ def _seeded_solve(robot, target, weights, q0, key, pool, links, o, prefer_q0=Fal
     ok, _, _ = _ok(robot, q_sol, r, weights, o)
     c = 0.5 * jnp.sum((r * weights) ** 2, axis=(-1, -2))
     score = (~ok).astype(dtype) + c / (1.0 + c)
-    if prefer_q0:  # among converged seeds, the one nearest q0 (a path's continuity)
-        d = jnp.sum((q_sol - jnp.repeat(q0, restarts, axis=0)) ** 2, axis=-1)
-        score = jnp.where(ok, d / (1.0 + d) - 1.0, score)
     best = jnp.argmin(score.reshape(B, restarts), axis=-1)
 
     def pick(x):
@@ -273,18 +274,25 @@ def _seeded_solve(robot, target, weights, q0, key, pool, links, o, prefer_q0=Fal
 
 
 def _singular(robot, q, J, target, links, weights, mask, rows):
-    """(N,) bool: the weighted task Jacobian (`rows` weighted axes) over the solved-for joints
-    is singular at q; J (N, L, 6, n) that Jacobian (unweighted), or None to evaluate it."""
+    """(N,) bool: the weighted task Jacobian over the solved-for joints is singular at q.
+
+    `rows` (static) are the residual rows with non-zero weight; J (N, L, 6, n) the Jacobian
+    (unweighted), or None to evaluate it. With A the smaller Gram matrix of J (rows x rows or
+    joints x joints), sigma_min / sigma_max is estimated by 1 / sqrt(trace(A) trace(A^-1)),
+    which is within a factor of A's size below it: elementwise work only (no LAPACK call, so
+    a batch sharded over devices stays where it is).
+    """
     if J is None:
         _, J = P.residual_and_jacobian(robot, q, target, links)
     N, L, _, n = J.shape
     J = (J * weights[None, ..., None]).reshape(N, 6 * L, n)
-    cols = n if mask is None else int(sum(mask))
-    if mask is not None:
-        J = J * jnp.asarray(mask, J.dtype)
-    k = max(1, min(rows, cols, 6 * L))
-    sv = jnp.linalg.svd(J, compute_uv=False)  # (N, min(6L, n)), descending
-    return sv[:, k - 1] < SINGULAR_RATIO * sv[:, 0]
+    cols = range(n) if mask is None else [i for i in range(n) if mask[i]]
+    J = jnp.stack([J[:, i] for i in rows], axis=1)
+    J = jnp.stack([J[:, :, j] for j in cols], axis=2)
+    A = linalg.gram(J, rows=len(rows) <= len(cols))
+    tr = sum(A[:, i, i] for i in range(A.shape[-1]))
+    ratio2 = 1.0 / (tr * linalg.inverse_trace(A))
+    return ratio2 < SINGULAR_RATIO**2
 
 
 def _finish(robot, target, weights, q, iters, r, J, links, o):
@@ -296,10 +304,12 @@ def _finish(robot, target, weights, q, iters, r, J, links, o):
     weighs_pos = jnp.all(weights[:, 3:] > 0, axis=-1)             # (L,)
     far = jnp.any(weighs_pos & (dist > reach + o["pos_tol"]), axis=-1)
     sing = _singular(rg(robot), q, rg(J), rg(target), links, weights, o["mask"],
-                     o["task_rank"])
+                     o["task_rows"])
     status = jnp.where(ok, jnp.where(sing, 1, 0),
                        jnp.where(far, 2, jnp.where(sing, 3, 4))).astype(jnp.int32)
-    reach = jnp.broadcast_to(reach, dist.shape)
+    # Per element and computed from the batch (not a broadcast constant), so that a batch
+    # sharded over devices comes back sharded in this field too.
+    reach = jnp.where(jnp.isnan(dist), dist, reach)
     q = _implicit.attach(links, o["mask"], robot, target, weights, rg(q))
     r = jnp.where(jnp.isfinite(r), r, jnp.finfo(r.dtype).max)
     return q, ok, pos, rot, iters, status, r, dist, reach
@@ -316,29 +326,36 @@ def _solve(robot, target, weights, q0, key, pool, *, links, o):
 
 @functools.partial(jax.jit, static_argnames=_STATIC)
 def _solve_path(robot, target, weights, q0, key, pool, *, links, o):
-    """target (B, T, L, 4, 4): step 0 as `_solve` (preferring q0's branch where given), each
-    later step one seed, the previous step's solution, with re-seeding off."""
+    """target (B, T, L, 4, 4): one `lax.scan` over the steps, each one loop from the step
+    before's solution; the first starts from q0 (or the nearest pool sample) and may re-seed
+    when it stalls, the later ones may not (they stay in their seed's basin). One compiled
+    loop body serves every step."""
     B, T = target.shape[:2]
-    k0, k_path = jax.random.split(key)
-    q, iters, r, J = _seeded_solve(robot, target[:, 0], weights, q0, k0, pool, links, o,
-                                   prefer_q0=o["has_q0"])
-    step_o = _Options(o, restarts=1, attempt_iters=o["max_iters"], has_q0=True)
+    lo, hi, wrap = P.limits(robot)
+    k_seed, k_path = jax.random.split(key)
+    candidates = None
+    if pool is not None:
+        seeds, candidates = _nearest_seeds(*pool, jax.lax.stop_gradient(target[:, 0]),
+                                           weights, 1)
+        q_start = seeds[:, 0]
+    else:
+        q_start = P.sample(k_seed, (B,), lo, hi, target.dtype)
+    if o["has_q0"]:
+        q_start = P.project(q0, lo, hi, wrap)
+    if o["mask"] is not None:
+        q_start = jnp.where(jnp.asarray(o["mask"]), q_start, q0)
 
     def step(q_prev, xs):
-        tgt_t, k_t = xs
-        q_t, it_t, r_t, J_t = _loop(robot, tgt_t, links, q_prev, weights, k_t, None, step_o)
+        tgt_t, k_t, first = xs
+        attempt = jnp.where(first, o["attempt_iters"], o["max_iters"])
+        q_t, it_t, r_t, J_t = _loop(robot, tgt_t, links, q_prev, weights, k_t, candidates, o,
+                                    attempt=attempt, reseed=first)
         return q_t, (q_t, it_t, r_t, J_t)
 
-    keys = jax.random.split(k_path, T - 1)
-    _, rest = jax.lax.scan(step, q, (jnp.swapaxes(target[:, 1:], 0, 1), keys))
-
-    def join(first, later):  # (B, ...) and (T - 1, B, ...) -> (B * T, ...)
-        if first is None:
-            return None
-        both = jnp.concatenate([first[:, None], jnp.swapaxes(later, 0, 1)], axis=1)
-        return both.reshape(B * T, *first.shape[1:])
-
-    qs, its, rs, Js = (join(a, b) for a, b in zip((q, iters, r, J), rest, strict=True))
+    xs = (jnp.swapaxes(target, 0, 1), jax.random.split(k_path, T), jnp.arange(T) == 0)
+    _, out = jax.lax.scan(step, q_start, xs)
+    qs, its, rs, Js = (None if x is None else
+                       jnp.swapaxes(x, 0, 1).reshape(B * T, *x.shape[2:]) for x in out)
     return _finish(robot, target.reshape(B * T, *target.shape[2:]), weights, qs, its, rs, Js,
                    links, o)
 
@@ -422,10 +439,10 @@ def _prepare(robot, target, link, *, key, q0, active, restarts, method, pos_tol,
         key = jax.random.PRNGKey(0)
     has_q0 = q0b is not None
     q0_arg = q0b if has_q0 else jnp.zeros((tgt.shape[0], robot.num_joints), tgt.dtype)
-    rank = 6 * len(links)  # rows of the task: the axes with non-zero weight
+    rows = tuple(range(6 * len(links)))  # rows of the task: the axes with non-zero weight
     if not isinstance(w, jax.core.Tracer):
-        rank = int(np.sum(np.asarray(w) > 0))
-    o = _Options(method=method, restarts=restarts, task_rank=rank, pos_tol=pos_tol, rot_tol=rot_tol,
+        rows = tuple(int(i) for i in np.flatnonzero(np.asarray(w).reshape(-1) > 0))
+    o = _Options(method=method, restarts=restarts, task_rows=rows, pos_tol=pos_tol, rot_tol=rot_tol,
                  max_iters=max_iters, attempt_iters=attempt_iters, nullspace=nullspace,
                  nullspace_gain=nullspace_gain, cost=cost, optimizer=optimizer,
                  has_q0=has_q0, mask=mask)
@@ -570,11 +587,11 @@ def solve_ik_path(
     key: jax.Array | None = None,
     q0=None,
     active=None,
-    restarts: int = 2,
     method: str = "lm",
     pos_tol: float = 1e-6,
     rot_tol: float = 1e-5,
     max_iters: int | None = None,
+    attempt_iters: int | None = None,
     weights=None,
     nullspace: str | Callable | None = None,
     nullspace_gain: float = 5.0,
@@ -587,21 +604,23 @@ def solve_ik_path(
         res = jaxkin.solve_ik_path(robot, T_path, "ee", q0=q_now)   # T_path (T, 4, 4)
         res.q                                                       # (T, num_joints)
 
-    The first step is solved as `solve_ik` does (its `restarts` seeds; `q0` first, and the
-    converged seed nearest q0 is kept, so the path starts on the branch of the configuration
-    the robot is in). Every later step starts from the step before's solution alone, with
-    re-seeding off, so the path follows one continuous branch: for targets sampled finely
-    along a smooth path, consecutive solutions differ by about J^+ (the pose step). A step
-    that does not converge keeps its best configuration and the next step starts from it.
-    The steps run in one `lax.scan`, compiled once, batched over any leading axes.
+    The first step starts from `q0` (the configuration the robot is in, so the path starts
+    on its branch), or without q0 from the uniform sample whose pose is nearest the first
+    target; it is re-seeded in place if it stalls, as in `solve_ik`. Every later step starts
+    from the step before's solution alone, with re-seeding off, so the path follows one
+    continuous branch: for targets sampled finely along a smooth path, consecutive solutions
+    differ by about J^+ (the pose step). A step that does not converge keeps its best
+    configuration and the next step starts from it. The steps run in one `lax.scan` over one
+    compiled loop, batched over any leading axes (independent paths).
 
     Args:
         robot: the robot.
         targets: (..., T, 4, 4) for a single link, or (..., T, L, 4, 4) for a list of L
             links: T >= 1 poses per path; leading axes are independent paths.
-        link, key, active, restarts, method, pos_tol, rot_tol, max_iters, weights, nullspace,
-            nullspace_gain, cost, optimizer, seed_pool: as for `solve_ik` (restarts and
-            seed_pool apply to the first step).
+        link, key, active, method, pos_tol, rot_tol, max_iters, weights, nullspace,
+            nullspace_gain, cost, optimizer: as for `solve_ik` (max_iters per step).
+        attempt_iters, seed_pool: as for `solve_ik`, for the first step (its seed when q0 is
+            not given, and its re-seeds).
         q0: (..., num_joints) or (num_joints,), one configuration per path: the first seed of
             the first step, and the values held by `active=`.
     Returns:
@@ -620,8 +639,8 @@ def solve_ik_path(
         if q0.ndim >= 1 and q0.shape[-1] == robot.num_joints:
             q0 = q0[..., None, :]  # one per path, broadcast along the steps
     robot_c, links, single, tgt, w, q0_arg, key, seed_pool, o, batch = _prepare(
-        robot, targets, link, key=key, q0=q0, active=active, restarts=restarts, method=method,
-        pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=None,
+        robot, targets, link, key=key, q0=q0, active=active, restarts=1, method=method,
+        pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=attempt_iters,
         weights=weights, nullspace=nullspace, nullspace_gain=nullspace_gain, cost=cost,
         optimizer=optimizer, seed_pool=seed_pool)
     n, L = robot.num_joints, len(links)
