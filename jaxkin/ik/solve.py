@@ -7,6 +7,12 @@ the same batch (the first is `q0` when given, the rest uniform within the limits
 seed is kept (a converged one first, then the lowest cost). See `jaxkin.ik.numerical` for how
 the batch shares one loop, how converged elements freeze and how stalled ones re-seed.
 
+`active=` solves for a subset of the joints and holds the others exactly at `q0`. Every
+result says why it succeeded or failed (`IKResult.status`: converged, converged at a
+singular configuration, unreachable by the chain's reach bound, stuck at a singularity, out
+of iterations). `solve_ik_path` solves sequences of targets, each step seeded from the step
+before, in one `lax.scan`.
+
 The returned `q` carries gradients with respect to the target and the robot's parameters by
 implicit differentiation at the solution (`jaxkin.ik.implicit`), not through the iterations.
 """
@@ -15,7 +21,6 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -26,98 +31,14 @@ from jaxkin.ik import implicit as _implicit
 from jaxkin.ik import linalg
 from jaxkin.ik import numerical as _numerical
 from jaxkin.ik import problem as P
+from jaxkin.ik.result import SINGULAR_RATIO
+from jaxkin.ik.result import STATUS as STATUS
+from jaxkin.ik.result import IKResult as IKResult
 from jaxkin.model.robot import Robot
 
 __all__ = ["IKResult", "STATUS", "solve_ik", "solve_ik_path"]
 
 METHODS = ("lm", "newton", "gradient")
-
-
-STATUS = ("converged", "converged_singular", "unreachable", "singular", "max_iters")
-"""Names of the `IKResult.status` codes, by code:
-
-* 0 "converged": within the tolerances and the limits;
-* 1 "converged_singular": converged, at a configuration where the task Jacobian (over the
-  solved-for joints) is singular: smallest singular value below `SINGULAR_RATIO` times the
-  largest;
-* 2 "unreachable": not converged, and provably so: the target position is farther from the
-  origin of the chain's first moving joint than the chain's reach bound (`IKResult.reach`);
-* 3 "singular": not converged, stuck at a singular configuration (a stretched or folded arm
-  pulling towards the target);
-* 4 "max_iters": not converged within the iteration budget for another reason (a local
-  minimum, joint limits in the way, too few iterations).
-"""
-SINGULAR_RATIO = 1e-3
-"""sigma_min / sigma_max of the weighted task Jacobian (over the solved-for joints and the
-weighted axes) below which a configuration is singular (estimated within a factor of the
-task's size, see `_singular`)."""
-
-
-class IKResult(NamedTuple):
-    """Result of `solve_ik` and `solve_ik_path` (a pytree).
-
-    Attributes:
-        q: (..., num_joints) solution, always within the joint limits (continuous joints
-            wrapped to (-pi, pi]); the best configuration found where not successful. Joints
-            held by `active=` are exactly their `q0` values.
-        success: (...) bool, every target link within `pos_tol` and `rot_tol` (over the axes
-            with non-zero weight).
-        position_error: (...) metres, or (..., L) for a list of links: |p - p_target| over the
-            weighted axes, measured by FK of the returned q.
-        rotation_error: (...) or (..., L) radians: the angle of R_target^T R over the weighted
-            axes.
-        iterations: (...) int32, loop iterations the kept seed took (including re-seeds).
-        status: (...) int32 code saying why: an index into `STATUS` ("converged",
-            "converged_singular", "unreachable", "singular", "max_iters"); `reasons()` gives
-            the names and `describe()` a sentence.
-        residual: (..., 6) or (..., L, 6) the remaining error [rotation vector; position] in
-            each target's frame at q (unweighted, always finite).
-        target_distance: (...) or (..., L) metres from the origin of the link's first moving
-            joint (fixed in the world) to the target position.
-        reach: (...) or (..., L) metres, an upper bound on that distance over all
-            configurations within the limits (placement lengths and prismatic travels summed
-            along the chain; inf where a joint's motion is unbounded).
-    """
-
-    q: jax.Array
-    success: jax.Array
-    position_error: jax.Array
-    rotation_error: jax.Array
-    iterations: jax.Array
-    status: jax.Array | None = None
-    residual: jax.Array | None = None
-    target_distance: jax.Array | None = None
-    reach: jax.Array | None = None
-
-    def reasons(self) -> np.ndarray:
-        """The status names, a NumPy array of str of the batch shape (host side)."""
-        return np.asarray(STATUS, dtype=object)[np.asarray(self.status)]
-
-    def describe(self, index=()) -> str:
-        """One sentence on one element (by batch index), e.g. "unreachable: target 4.10 m
-        from the first joint, reach at most 1.09 m" (host side)."""
-        index = index if isinstance(index, tuple) else (index,)
-        code = int(np.asarray(self.status)[index])
-        pos = np.atleast_1d(np.asarray(self.position_error)[index])
-        rot = np.atleast_1d(np.asarray(self.rotation_error)[index])
-        dist = np.atleast_1d(np.asarray(self.target_distance)[index])
-        reach = np.atleast_1d(np.asarray(self.reach)[index])
-        it = int(np.asarray(self.iterations)[index])
-        errs = f"position error {pos.max():.2e} m, rotation error {rot.max():.2e} rad"
-        if code == 0:
-            return f"converged in {it} iterations ({errs})"
-        if code == 1:
-            return (f"converged in {it} iterations ({errs}) to a singular configuration: "
-                    "the Jacobian loses rank there")
-        if code == 2:
-            k = int(np.argmax(dist - reach))
-            return (f"unreachable: target {dist[k]:.3g} m from the first moving joint, reach "
-                    f"at most {reach[k]:.3g} m (best: {errs})")
-        if code == 3:
-            return (f"not converged: stuck at a singular configuration after {it} iterations "
-                    f"({errs})")
-        return (f"not converged in {it} iterations ({errs}); a local minimum or joint limits "
-                "in the way: try more restarts or max_iters")
 
 
 def _centering(robot: Robot):
@@ -240,7 +161,8 @@ def _ok(robot, q, r, weights, o):
 def _seeded_solve(robot, target, weights, q0, key, pool, links, o):
     """Seeds (restarts per target), one loop over all of them, the best seed per target.
 
-    Returns q (B, n), iterations (B,) and the residual (B, L, 6) of the kept seeds.
+    Returns q (B, n), iterations (B,), the residual (B, L, 6) and the loop's Jacobian
+    (B, L, 6, n) (None for the gradient method) of the kept seeds.
     """
     B, L = target.shape[:2]
     n = robot.num_joints
