@@ -197,6 +197,8 @@ def check_positive(name: str, value, unit: str) -> float:
 
 def check_count(name: str, value, minimum: int) -> int:
     """An integer option >= minimum (iteration caps, restarts); ValueError naming it."""
+    if isinstance(value, float | np.floating) and float(value).is_integer():
+        value = int(value)  # max_iters=1e3
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise ValueError(f"{name}: expected an integer >= {minimum}, got {value!r}")
     if int(value) < minimum:
