@@ -245,3 +245,21 @@ def test_inverse_trace_matches_numpy():
     np.testing.assert_allclose(got[1:], np.trace(np.linalg.inv(A[1:]), axis1=1, axis2=2),
                                rtol=1e-9)
     assert np.isfinite(got[0]) and got[0] > 1e13
+
+
+def test_solve_ik_on_a_stack_of_robots_with_bases():
+    """Two UR5s (nominal and moved 2 mm), each on its own base: one vmapped solve, each
+    success re-checked by the separate robot's FK in the world frame."""
+    robot = jaxkin.robots.ur5().astype(jnp.float64)
+    robots = [robot, robot.replace(T_parent_joint=robot.T_parent_joint.at[:, :3, 3].add(2e-3))]
+    bases = jaxkin.se3.exp(jnp.asarray(np.random.default_rng(5).normal(size=(2, 6))))
+    stack = jaxkin.stack(robots).with_base(bases)
+    q = jax.random.uniform(jax.random.PRNGKey(0), (2, 4, 6), jnp.float64, -2.5, 2.5)
+    T = jaxkin.link_pose(stack, q)
+    res = jaxkin.solve_ik(stack, T, key=jax.random.PRNGKey(1))
+    assert res.q.shape == (2, 4, 6) and res.success.shape == (2, 4)
+    assert res.success.mean() >= 0.75
+    for k in range(2):
+        T_k = bases[k] @ np.asarray(jaxkin.link_pose(robots[k], res.q[k]))
+        err = np.linalg.norm(T_k[..., :3, 3] - np.asarray(T[k, ..., :3, 3]), axis=-1)
+        assert np.all(err[np.asarray(res.success[k])] <= 1e-6)

@@ -31,6 +31,7 @@ import numpy as np
 from jaxkin.kinematics import tree
 from jaxkin.lie import so3
 from jaxkin.lie._numerics import PI, wrap_angle
+from jaxkin.model import cspace
 from jaxkin.model.joints import is_pure_rotation
 from jaxkin.model.robot import Robot
 
@@ -98,8 +99,10 @@ def check_weights(weights, num_links: int, dtype) -> jax.Array:
 
 
 def limits(robot: Robot) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """(lower, upper, wrap) with wrap True for continuous coordinates (kept in (-pi, pi])."""
-    wrap = jnp.asarray(robot.continuous)
+    """(lower, upper, wrap) with wrap True for the coordinates that are circles of the
+    configuration space (`jaxkin.cspace.wrapping`: angles without limits, continuous joints
+    among them), kept in (-pi, pi]."""
+    wrap = cspace.wrapping(robot)
     lo = jnp.where(wrap, -PI, robot.lower)
     hi = jnp.where(wrap, PI, robot.upper)
     return lo, hi, wrap

@@ -34,7 +34,9 @@ from jaxkin.ik import problem as P
 from jaxkin.ik.result import SINGULAR_RATIO
 from jaxkin.ik.result import STATUS as STATUS
 from jaxkin.ik.result import IKResult as IKResult
+from jaxkin.lie import se3
 from jaxkin.model.robot import Robot
+from jaxkin.model.stack import over_robots
 
 __all__ = ["IKResult", "STATUS", "solve_ik", "solve_ik_path"]
 
@@ -411,6 +413,20 @@ def _empty(batch, single, L, n, dtype) -> IKResult:
                     target_distance=z, reach=z)
 
 
+def _off_base(robot: Robot, target, single: bool, steps: int):
+    """A robot on a base (`Robot.with_base`) solves in its root frame: the targets move by
+    T_world_base^-1 (one base per target element, or per path for `solve_ik_path`)."""
+    base = robot.T_world_base
+    if base is None:
+        return robot, target
+    target = jnp.asarray(target)
+    dtype = target.dtype if jnp.issubdtype(target.dtype, jnp.floating) else base.dtype
+    inv = se3.inverse(base.astype(dtype))
+    inv = inv.reshape(*inv.shape[:-2], *([1] * (steps + (not single))), 4, 4)
+    return robot.with_base(None), inv @ target.astype(dtype)
+
+
+@over_robots("target", "q0")
 def solve_ik(
     robot: Robot,
     target,
@@ -488,6 +504,7 @@ def solve_ik(
         option is checked before anything is traced);
         KeyError: unknown link or joint name (with the closest names).
     """
+    robot, target = _off_base(robot, target, P.parse_links(robot, link)[1], 0)
     robot_c, links, single, tgt, w, q0_arg, key, seed_pool, o, batch = _prepare(
         robot, target, link, key=key, q0=q0, active=active, restarts=restarts, method=method,
         pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=attempt_iters,
@@ -501,6 +518,7 @@ def solve_ik(
     return _result(out, batch, single, L, n)
 
 
+@over_robots("targets", "q0")
 def solve_ik_path(
     robot: Robot,
     targets,
@@ -556,6 +574,7 @@ def solve_ik_path(
         raise ValueError(f"targets: expected shape {want} with T >= 1 poses along each path, "
                          f"got {tuple(t_shape)}")
     paths, T = t_shape[:-lead], t_shape[-lead]
+    robot, targets = _off_base(robot, targets, single, 1)
     if q0 is not None:
         q0 = jnp.asarray(q0)
         if q0.ndim >= 1 and q0.shape[-1] == robot.num_joints:
