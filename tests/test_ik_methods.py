@@ -11,7 +11,10 @@ import pytest
 import jaxkin
 from tests.test_ik import pin_pose, rotation_angle, targets
 
-ROBOTS = ["planar_3r", "ur5", "panda", "puma560", "stanford_arm", "iiwa14", "two_arm_torso"]
+# Each bundled robot is solved by one of the two other methods (the default LM solves every
+# one in test_ik.py): a solve_ik compile costs 10-25 s here, so 14 of them dominated the suite.
+NEWTON_ROBOTS = ["planar_3r", "panda", "puma560", "two_arm_torso"]
+GRADIENT_ROBOTS = ["ur5", "stanford_arm", "iiwa14"]
 
 
 def assert_successes_verified(name, link, res, T, pos_tol, rot_tol, weights=None):
@@ -24,7 +27,7 @@ def assert_successes_verified(name, link, res, T, pos_tol, rot_tol, weights=None
             assert rotation_angle(T_pin[:3, :3].T @ T_i[:3, :3]) <= rot_tol + 1e-7
 
 
-@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("name", NEWTON_ROBOTS)
 def test_newton_raphson_solves_bundled_robot(name):
     robot, link, _, T = targets(name, seed=7, n=8)
     res = jaxkin.solve_ik(robot, T, link, method="newton", key=jax.random.PRNGKey(3))
@@ -33,7 +36,7 @@ def test_newton_raphson_solves_bundled_robot(name):
     assert_successes_verified(name, link, res, T, 1e-6, 1e-5)
 
 
-@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("name", GRADIENT_ROBOTS)
 def test_gradient_method_with_lbfgs_solves_bundled_robot(name):
     robot, link, _, T = targets(name, seed=8, n=8)
     res = jaxkin.solve_ik(robot, T, link, method="gradient", pos_tol=1e-4, rot_tol=1e-3,
