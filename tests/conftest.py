@@ -13,7 +13,15 @@ import os
 import shutil
 import tempfile
 
-import jax
+# XLA:CPU compile time is mostly LLVM's optimisation passes, which the tests' small batches do
+# not need: without them a solve_ik + Hessian first call compiled in 11.7 s of CPU instead of
+# 18.1 s. Numerics are the same IEEE operations; benchmarks never run under this flag.
+# Subprocesses started by tests (the CLI, the sharding child) inherit it.
+if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                               + " --xla_backend_optimization_level=0").strip()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
