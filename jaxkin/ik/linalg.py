@@ -16,6 +16,21 @@ import jax.numpy as jnp
 _UNROLL_MAX = 12
 
 
+def _unrolled_cholesky(A: jax.Array, k: int):
+    """Entries L[i][j] (i > j) of the Cholesky factor of (B, k, k) SPD A, written out, and
+    the reciprocals inv[j] of its diagonal (pivots floored at the dtype's tiny)."""
+    tiny = jnp.finfo(A.dtype).tiny
+    L = [[None] * k for _ in range(k)]
+    inv = [None] * k
+    for j in range(k):
+        s = A[:, j, j] - sum(L[j][p] * L[j][p] for p in range(j))
+        d = jnp.sqrt(jnp.maximum(s, tiny))
+        inv[j] = 1.0 / d
+        for i in range(j + 1, k):
+            L[i][j] = (A[:, i, j] - sum(L[i][p] * L[j][p] for p in range(j))) * inv[j]
+    return L, inv
+
+
 def gram(X: jax.Array, rows: bool) -> jax.Array:
     """X X^T (rows=True) or X^T X for X (N, m, n), as (N, k, k).
 
@@ -47,15 +62,7 @@ def spd_solve(A: jax.Array, b: jax.Array) -> jax.Array:
     if k > _UNROLL_MAX:
         c = jnp.linalg.cholesky(A)
         return jax.scipy.linalg.cho_solve((c, True), b[..., None])[..., 0]
-    tiny = jnp.finfo(A.dtype).tiny
-    L = [[None] * k for _ in range(k)]
-    inv = [None] * k
-    for j in range(k):
-        s = A[:, j, j] - sum(L[j][p] * L[j][p] for p in range(j))
-        d = jnp.sqrt(jnp.maximum(s, tiny))
-        inv[j] = 1.0 / d
-        for i in range(j + 1, k):
-            L[i][j] = (A[:, i, j] - sum(L[i][p] * L[j][p] for p in range(j))) * inv[j]
+    L, inv = _unrolled_cholesky(A, k)
     y = [None] * k
     for i in range(k):
         y[i] = (b[:, i] - sum(L[i][p] * y[p] for p in range(i))) * inv[i]
@@ -100,15 +107,7 @@ def inverse_trace(A: jax.Array) -> jax.Array:
         c = jnp.linalg.cholesky(A + tiny * eye)
         X = jax.scipy.linalg.solve_triangular(c, eye, lower=True)
         return jnp.sum(jnp.where(jnp.isfinite(X), X, jnp.finfo(A.dtype).max) ** 2, (-1, -2))
-    tiny = jnp.finfo(A.dtype).tiny
-    L = [[None] * k for _ in range(k)]
-    inv = [None] * k
-    for j in range(k):
-        s = A[:, j, j] - sum(L[j][p] * L[j][p] for p in range(j))
-        d = jnp.sqrt(jnp.maximum(s, tiny))
-        inv[j] = 1.0 / d
-        for i in range(j + 1, k):
-            L[i][j] = (A[:, i, j] - sum(L[i][p] * L[j][p] for p in range(j))) * inv[j]
+    L, inv = _unrolled_cholesky(A, k)
     total = 0.0
     for j in range(k):  # column j of L^-1, by forward substitution
         x = {j: inv[j]}
