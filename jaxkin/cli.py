@@ -6,6 +6,7 @@
   jaxkin workspace [ROBOT] [--samples N] [--out map.npz] [--plot map.png]
   jaxkin demo [ROBOT]                          batched FK, Jacobians, manipulability, IK
   jaxkin bench [ROBOT] [--batch N ...]         FK / Jacobian / IK throughput
+  jaxkin view [ROBOT] [--port P] [--host H]    3D viewer in the browser: sliders, IK gizmo
 
 ROBOT is a bundled name (panda by default; see jaxkin info --list) or a URDF/MJCF path. Every
 command prints a human-readable summary, or JSON with --json (errors too). Errors (unknown
@@ -25,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -201,29 +201,10 @@ def _ik_target(robot):
 
 
 def _quat_wxyz(R):
-    """Unit quaternion [w, x, y, z] (w >= 0) of a rotation matrix, on the host (no compile).
+    """Unit quaternion [w, x, y, z] (w >= 0) of a rotation matrix, on the host (no compile)."""
+    from jaxkin.lie.host import quat_wxyz
 
-    Shepperd's method: take the largest of 1 + trace and 1 + 2 R_ii - trace under the root,
-    so that the division is by at least 1/2.
-    """
-    import numpy as np
-
-    R = np.asarray(R, np.float64)
-    t = np.trace(R)
-    k = int(np.argmax([t, R[0, 0], R[1, 1], R[2, 2]]))
-    if k == 0:
-        s = 2 * math.sqrt(1 + t)
-        q = [s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i, j, m = k - 1, k % 3, (k + 1) % 3
-        s = 2 * math.sqrt(max(1 + R[i, i] - R[j, j] - R[m, m], 0.0))
-        v = [0.0, 0.0, 0.0]
-        v[i] = s / 4
-        v[j] = (R[j, i] + R[i, j]) / s
-        v[m] = (R[m, i] + R[i, m]) / s
-        q = [(R[m, j] - R[j, m]) / s, *v]
-    q = np.asarray(q) / np.linalg.norm(q)
-    return -q if q[0] < 0 else q
+    return quat_wxyz(R)
 
 
 def _pose_dict(T, dtype) -> dict:
@@ -772,6 +753,27 @@ def _print_bench(r: dict) -> None:
               f"{v['per_s']:14,.0f} /s   (compile {v['compile_s']:.2f} s{extra})")
 
 
+# ---- view ----------------------------------------------------------------------------------
+
+
+def view(args) -> None:
+    """Serve the viewer until interrupted (Ctrl-C); the URL is printed as soon as it is up."""
+    from jaxkin.viewer import view as serve
+
+    def announce(viewer) -> None:
+        if args.json:
+            print(json.dumps({"robot": viewer.robot.name, "url": viewer.url,
+                              "link": viewer.link}), flush=True)
+        else:
+            print(f"jaxkin view: {viewer.robot.name} at {viewer.url} (gizmo on "
+                  f"{viewer.link}; Ctrl-C to stop)", flush=True)
+
+    robot = args.robot
+    if not (robot.endswith((".urdf", ".xml", ".mjcf", ".mjb")) or os.path.isfile(robot)):
+        robot = _load_robot(robot)  # a bundled name: unknown ones fail here, in one line
+    serve(robot, port=args.port, host=args.host, link=args.link, on_ready=announce)
+
+
 # ---- entry point ---------------------------------------------------------------------------
 
 
@@ -851,6 +853,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None,
                    help="also write the JSON to this .json file (benchmarks/plot_bench.py "
                         "draws it)")
+
+    p = command("view", "serve a 3D viewer of the robot in the browser (joint sliders, a "
+                        "live IK gizmo, overlays); needs pip install 'jaxkin[viewer]'")
+    p.add_argument("--link", default=None,
+                   help="link the gizmo moves (default: the robot's end effector)")
+    p.add_argument("--port", type=int, default=8080, help="TCP port of the page")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="interface to listen on (0.0.0.0: every interface)")
     return parser
 
 
@@ -861,6 +871,7 @@ _COMMANDS = {
     "workspace": (workspace, _print_workspace),
     "demo": (demo, _print_demo),
     "bench": (bench, _print_bench),
+    "view": (view, None),
 }
 
 
@@ -887,7 +898,7 @@ def main(argv: list[str] | None = None) -> int:
     _Parser.json_errors = "--json" in argv
     args = parser.parse_args(argv)
     if args.command is None:  # options but no command, e.g. `jaxkin --json`
-        parser.error("a command is required (info, fk, ik, workspace, demo, bench)")
+        parser.error("a command is required (info, fk, ik, workspace, demo, bench, view)")
     args.show_progress = args.progress or (not args.quiet and sys.stderr.isatty())
     run, show = _COMMANDS[args.command]
     try:
@@ -898,6 +909,8 @@ def main(argv: list[str] | None = None) -> int:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         _report_error(args.command, msg, args.json)
         return 2
+    if args.command == "view":  # served until interrupted; it printed its URL itself
+        return 0
     try:
         if args.json:
             print(json.dumps(result, indent=2))

@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-__all__ = ["rot_x", "rot_y", "rot_z", "rot_axis", "trans", "inverse", "adjoint", "dh_transform"]
+__all__ = ["rot_x", "rot_y", "rot_z", "rot_axis", "trans", "inverse", "adjoint", "dh_transform",
+           "quat_wxyz", "quat_wxyz_to_rotation"]
 
 
 def _planar(i: int, j: int, t: float) -> np.ndarray:
@@ -119,3 +120,35 @@ def dh_transform(a: float, alpha: float, d: float, theta: float) -> np.ndarray:
             [0.0, 0.0, 0.0, 1.0],
         ]
     )
+
+
+def quat_wxyz(R) -> np.ndarray:
+    """Unit quaternion [w, x, y, z] with w >= 0 of a 3x3 rotation matrix.
+
+    Shepperd's method: the largest of 1 + trace and 1 + 2 R_ii - trace goes under the root,
+    so the division is by at least 1/2 and no branch loses precision.
+    """
+    R = np.asarray(R, np.float64)
+    t = np.trace(R)
+    k = int(np.argmax([t, R[0, 0], R[1, 1], R[2, 2]]))
+    if k == 0:
+        s = 2 * math.sqrt(1 + t)
+        q = [s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    else:
+        i, j, m = k - 1, k % 3, (k + 1) % 3
+        s = 2 * math.sqrt(max(1 + R[i, i] - R[j, j] - R[m, m], 0.0))
+        v = [0.0, 0.0, 0.0]
+        v[i] = s / 4
+        v[j] = (R[j, i] + R[i, j]) / s
+        v[m] = (R[m, i] + R[i, m]) / s
+        q = [(R[m, j] - R[j, m]) / s, *v]
+    q = np.asarray(q) / np.linalg.norm(q)
+    return -q if q[0] < 0 else q
+
+
+def quat_wxyz_to_rotation(q) -> np.ndarray:
+    """3x3 rotation matrix of a quaternion [w, x, y, z] (normalised first; nonzero)."""
+    w, x, y, z = np.asarray(q, np.float64) / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])

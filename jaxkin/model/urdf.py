@@ -40,6 +40,7 @@ import re
 import warnings
 import xml.etree.ElementTree as ET
 import xml.parsers.expat as expat
+from typing import NamedTuple
 
 import numpy as np
 import yourdfpy
@@ -48,7 +49,7 @@ from jaxkin.lie import host
 from jaxkin.model.joints import COORDINATE_SUFFIXES, JOINT_DOF
 from jaxkin.model.robot import Robot, RobotBuilder, closest_names, perpendicular
 
-__all__ = ["load_urdf", "to_urdf"]
+__all__ = ["LinkVisual", "link_visuals", "load_urdf", "to_urdf"]
 
 # URDF joint type -> jaxkin joint kind.
 _KINDS = {
@@ -654,6 +655,91 @@ def load_urdf(source, *, dtype=None, root: str | None = None, strict: bool = Fal
     robot = _convert(urdf, label, dtype, root, repair, tip)
     repair.emit(stacklevel=2)
     return robot
+
+
+# ------------------------------------------------------------------------------------------------
+# Visual geometry (for viewers; load_urdf never reads it)
+# ------------------------------------------------------------------------------------------------
+
+
+class LinkVisual(NamedTuple):
+    """One ``<visual>`` element of a link, on the host (NumPy float64).
+
+    Attributes:
+        T_link_visual: (4, 4) pose of the geometry in its link's frame (the ``<origin>``).
+        kind: "mesh", "box", "cylinder" or "sphere".
+        size: (3,) box edge lengths; (2,) cylinder (radius, length), the axis along z;
+            (1,) sphere radius; (3,) mesh scale per axis.
+        filename: the mesh file resolved to a path (``package://`` and relative names are
+            looked up next to the URDF and its parent folders), or None for primitives. The
+            path may not exist: callers check.
+        rgba: (4,) material colour in [0, 1], or None when the visual names none.
+    """
+
+    T_link_visual: np.ndarray
+    kind: str
+    size: np.ndarray
+    filename: str | None
+    rgba: np.ndarray | None
+
+
+def link_visuals(path) -> dict[str, list[LinkVisual]]:
+    """The visual geometry of every link of a URDF file, by link name (links without any omitted).
+
+    Parsed by yourdfpy without loading meshes or building its scene graph; mesh file names
+    are resolved the way yourdfpy resolves them (relative to the file, ``package://`` up the
+    folder tree). Named materials are looked up in the robot's top-level ``<material>``s.
+
+    Args:
+        path: the URDF file.
+    Returns:
+        {link name: [LinkVisual, ...]} in file order.
+    Raises:
+        ValueError: yourdfpy cannot parse the file (the message names it).
+    """
+    path = pathlib.Path(os.fspath(path))
+    try:
+        urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False,
+                                  build_collision_scene_graph=False,
+                                  load_collision_meshes=False,
+                                  filename_handler=yourdfpy.filename_handler_null)
+    except Exception as e:  # yourdfpy raises bare KeyError/ValueError/AttributeError
+        raise ValueError(f"{path}: yourdfpy could not read the visual geometry: {e!r}") from None
+    colours = {m.name: m.color.rgba for m in urdf.robot.materials
+               if m.name is not None and m.color is not None}
+    out: dict[str, list[LinkVisual]] = {}
+    for link in urdf.robot.links:
+        items = []
+        for v in link.visuals:
+            g = v.geometry
+            if g is None:
+                continue
+            T = np.eye(4) if v.origin is None else np.asarray(v.origin, np.float64)
+            filename = None
+            if g.mesh is not None:
+                kind = "mesh"
+                scale = 1.0 if g.mesh.scale is None else g.mesh.scale
+                size = np.broadcast_to(np.asarray(scale, np.float64), (3,)).copy()
+                filename = yourdfpy.filename_handler_magic(g.mesh.filename, dir=str(path.parent))
+            elif g.box is not None:
+                kind, size = "box", np.asarray(g.box.size, np.float64).reshape(3)
+            elif g.cylinder is not None:
+                kind, size = "cylinder", np.array([g.cylinder.radius, g.cylinder.length], float)
+            elif g.sphere is not None:
+                kind, size = "sphere", np.array([g.sphere.radius], float)
+            else:
+                continue
+            rgba = None
+            m = v.material
+            if m is not None and m.color is not None:
+                rgba = m.color.rgba
+            elif m is not None and m.name in colours:
+                rgba = colours[m.name]
+            rgba = None if rgba is None else np.asarray(rgba, np.float64).reshape(4)
+            items.append(LinkVisual(T, kind, size, filename, rgba))
+        if items:
+            out[link.name] = items
+    return out
 
 
 # ------------------------------------------------------------------------------------------------
