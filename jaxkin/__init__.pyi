@@ -9,6 +9,7 @@ from jaxkin import calibration as calibration
 from jaxkin import distributed as distributed
 from jaxkin import plot as plot
 from jaxkin import robots as robots
+from jaxkin import viewer as viewer
 from jaxkin import workspace as workspace
 from jaxkin.cache import enable_compilation_cache as enable_compilation_cache
 from jaxkin.distributed import batch_mesh as batch_mesh

@@ -57,7 +57,8 @@ from jaxkin.lie.host import quat_wxyz as _wxyz
 from jaxkin.lie.host import quat_wxyz_to_rotation as _matrix
 from jaxkin.model.robot import Robot
 
-__all__ = ["ELLIPSOID_SCALE", "IK_ITERATIONS", "INSTALL_HINT", "Viewer", "view"]
+__all__ = ["ELLIPSOID_SCALE", "IK_ITERATIONS", "INSTALL_HINT", "WORKSPACE_SAMPLES", "Viewer",
+           "view"]
 
 INSTALL_HINT = "the viewer needs viser and trimesh: pip install 'jaxkin[viewer]'"
 # Levenberg-Marquardt iterations of one gizmo update. Warm-started from the previous solution
@@ -499,6 +500,11 @@ class Viewer:
         """(num_joints,) the values the page's joint sliders show (continuous joints wrapped)."""
         with self._lock:
             return np.array([float(s.value) for s in self._sliders])
+
+    @property
+    def workspace_points(self) -> np.ndarray | None:
+        """(WORKSPACE_SAMPLES, 3) tip positions of the workspace cloud, None until first shown."""
+        return None if self._workspace is None else self._workspace.copy()
 
     @property
     def T_world_tip(self) -> np.ndarray:

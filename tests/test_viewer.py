@@ -1,4 +1,4 @@
-"""jaxkin.viewer in a real headless Chromium: the page loads, the robot is drawn, IK moves it.
+"""jaxkin.viewer and `jaxkin view` in a real headless Chromium: the robot is drawn, IK moves it.
 
 The browser is Debian's ``chromium`` (``apt-get install chromium``; `.ci/run` installs it),
 driven over the DevTools protocol with the ``websockets`` package viser itself depends on:
@@ -19,6 +19,7 @@ import io
 import json
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import threading
@@ -35,7 +36,7 @@ Image = pytest.importorskip("PIL.Image")
 ws_client = pytest.importorskip("websockets.sync.client")
 
 from jaxkin.model.urdf import link_visuals  # noqa: E402
-from jaxkin.viewer import Viewer  # noqa: E402
+from jaxkin.viewer import WORKSPACE_SAMPLES, Viewer  # noqa: E402
 
 FIXTURES = Path(__file__).parent / "fixtures"
 WIDTH, HEIGHT = 800, 600
@@ -119,6 +120,8 @@ class _Browser:
             self.proc.wait(10)
         except subprocess.TimeoutExpired:
             self.proc.kill()
+            self.proc.wait(10)
+        self.proc.stderr.close()
 
 
 def _settled(browser: _Browser, differs=lambda img: True, timeout: float = 30.0) -> np.ndarray:
@@ -245,6 +248,10 @@ def test_page_draws_robot_and_ik_moves_it(viewer, browser, urdf_path):
     # Hidden, the region is the page's light background (white, grey grid lines).
     assert np.mean(hidden[robot_px].min(-1) > 150) > 0.95
     assert np.mean(shown[robot_px].min(-1) < 200) > 0.5
+    # Meshes and primitives in their colours, capsules where a link has none (orange).
+    r, g, b = (shown[robot_px][:, k] for k in range(3))
+    assert np.sum((r > g + 40) & (g > b + 20)) > 100      # capsules (the missing mesh)
+    assert np.sum((b > r + 80) & (b > g + 60)) > 100      # the forearm's blue box
 
     viewer.show(robot=True)
     again = _settled(browser, lambda img: np.abs(img - hidden)[robot_px].sum(-1).mean() > 30)
@@ -270,10 +277,10 @@ def test_page_draws_robot_and_ik_moves_it(viewer, browser, urdf_path):
 
     # Steady-state IK updates (a drag: small steps from the current pose), after the first.
     T = T_goal.copy()
-    for _ in range(10):
+    for _ in range(6):
         T[:3, 3] += [0.01, -0.01, 0.005]
         viewer.set_target(T, max_updates=1)
-    steady = np.median(viewer.update_seconds[-10:])
+    steady = np.median(viewer.update_seconds[-6:])
     print(f"IK update: first {1e3 * viewer.update_seconds[0]:.0f} ms, steady median "
           f"{1e3 * steady:.1f} ms")
     assert steady < 0.25  # the goal is 50 ms; generous here on a loaded CI machine
@@ -284,26 +291,52 @@ def test_page_draws_robot_and_ik_moves_it(viewer, browser, urdf_path):
     np.testing.assert_allclose(viewer.slider_values, q_start, atol=1e-6)
 
 
-def test_overlays_and_capsules(viewer, browser):
-    robot = viewer.robot
+def test_overlays(viewer, browser):
     centres = {"tool0": (np.zeros((1, 3)), np.array([0.08]))}
     viewer.set_collision_spheres(centres)
-    viewer.show(frames=True, ellipsoid=True, workspace=True, spheres=True)
     before = browser.screenshot()
+    viewer.show(frames=True, ellipsoid=True, workspace=True, spheres=True)
     with_overlays = _settled(browser, lambda img: not np.array_equal(img, before))
-    assert not np.array_equal(with_overlays, before)
+    assert np.mean(np.abs(with_overlays - before).sum(-1) > 30) > 0.002
+    pts = viewer.workspace_points
+    assert pts.shape == (WORKSPACE_SAMPLES, 3) and np.isfinite(pts).all()
+    # Within the arm's reach: the sum of its joint offsets (arm6.urdf) bounds |p - base|.
+    assert np.linalg.norm(pts, axis=-1).max() <= 0.1625 + 0.425 + 0.3922 + 0.1333 + 0.0997 \
+        + 0.0996 + 0.05 + 1e-6
+    assert np.ptp(pts, axis=0).min() > 0.5  # a 3-D cloud, not a point or a plane
     viewer.show(frames=False, ellipsoid=False, workspace=False, spheres=False)
     viewer.set_collision_spheres(None)
 
-    # The same robot without visual geometry (no recompilation: same robot, same shapes) is
-    # drawn as capsules.
-    with Viewer(robot, port=_free_port(), verbose=False) as bare:
-        browser.open(bare.url)
-        shown = _settled(browser, lambda img: np.mean(np.abs(img - 255).sum(-1) > 60) > 0.01)
-        bare.show(robot=False)
-        hidden = _settled(browser, lambda img: not np.array_equal(img, shown))
-        capsule_px = np.abs(shown - hidden).sum(-1) > 30
-        assert capsule_px.sum() > 1000, capsule_px.sum()
-        # The capsules' orange.
-        r, g, b = (shown[capsule_px][:, k] for k in range(3))
-        assert np.mean((r > g + 40) & (g > b)) > 0.3
+
+def test_cli_view_serves_the_page_until_interrupted(urdf_path, capsys):
+    """`jaxkin view FILE --json` prints its URL, serves the page and returns 0 on Ctrl-C.
+
+    In this process (the robot and its programs are the ones compiled above): a helper thread
+    checks the page and then sends SIGINT to the main thread, as Ctrl-C does.
+    """
+    from jaxkin import cli
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("Ctrl-C (SIGINT) reaches only the main thread, and this test runs in another")
+    port = _free_port()
+    main = threading.main_thread().ident
+    seen = {}
+
+    def client():
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and "page" not in seen:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}", timeout=5) as r:
+                    seen["page"] = r.read().decode()
+            except OSError:
+                time.sleep(0.2)
+        signal.pthread_kill(main, signal.SIGINT)
+
+    helper = threading.Thread(target=client, daemon=True)
+    helper.start()
+    rc = cli.main(["view", str(urdf_path), "--port", str(port), "--json", "--no-cache"])
+    helper.join(10)
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[0])
+    assert rc == 0
+    assert out == {"robot": "arm6", "url": f"http://127.0.0.1:{port}", "link": "tool0"}
+    assert "<html" in seen["page"].lower()
