@@ -291,7 +291,7 @@ def test_help_and_version_do_not_import_jax():
     code = ("import sys, time\n"
             "t0 = time.perf_counter()\n"
             "from jaxkin import cli\n"
-            "for argv in (['--help'], ['ik', '--help'], ['--version']):\n"
+            "for argv in (['--help'], ['ik', '--help'], ['view', '--help'], ['--version']):\n"
             "    try:\n"
             "        cli.main(argv)\n"
             "    except SystemExit:\n"
