@@ -137,20 +137,20 @@ def pin_jacobians(xml: str, robot, qs: np.ndarray, links) -> dict[str, np.ndarra
 
 
 def assert_matches_pinocchio(robot, xml: str, seed: int) -> None:
-    """`jaxkin.jacobian` of every link in every frame, at N_Q configurations at once.
+    """`jaxkin.jacobians` of every link in every frame, at N_Q configurations at once.
 
-    One eager call per link: the arrays then have shapes (N_Q, 6, num_joints) whatever the
-    number of links, so the small per-shape executables of eager mode are shared between
-    links and between robots (cheaper than compiling a multi-link program per tree).
+    One call per frame for all links (one compiled program per robot and frame: compiling a
+    program per link dominated this file's time).
     """
     links = list(robot.link_names)
     qs = random_q(robot, np.random.default_rng(seed), n=N_Q)
     expected = pin_jacobians(xml, robot, qs, links)
     q = jnp.asarray(qs)
     for frame in PIN_FRAMES:
+        got = np.asarray(jaxkin.jacobians(robot, q, links, frame))
         for i, link in enumerate(links):
             np.testing.assert_allclose(
-                jaxkin.jacobian(robot, q, link, frame),
+                got[:, i],
                 expected[frame][:, i],
                 atol=TOL,
                 rtol=TOL,
