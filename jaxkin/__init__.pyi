@@ -6,6 +6,7 @@ import JAX. Add a public name here, and nowhere else.
 """
 
 from jaxkin import calibration as calibration
+from jaxkin import collision as collision
 from jaxkin import distributed as distributed
 from jaxkin import plot as plot
 from jaxkin import robots as robots

@@ -443,6 +443,23 @@ def load_mjcf(source, *, dtype=None, assets: dict | None = None, sites: bool = T
     return _convert(m, label, stem, dtype, sites)
 
 
+def compile_model(source, *, assets: dict | None = None):
+    """The compiled ``mujoco.MjModel`` of anything `load_mjcf` accepts (internal: used by
+    `jaxkin.collision` to read geoms with the same compiler)."""
+    return _compile(source, assets)[0]
+
+
+def body_links(m) -> list[str]:
+    """The `load_mjcf` link name of every body of a compiled model, in body order (body b is
+    the link ``body_links(m)[b]``; the world body is the root link)."""
+    return list(_Names(m).body)
+
+
+def pose(pos, quat) -> np.ndarray:
+    """4x4 float64 transform of a MuJoCo (pos, wxyz quat) pair (internal, host side)."""
+    return _pose(pos, quat)
+
+
 def default_site(source, *, assets: dict | None = None) -> str | None:
     """The link name of the obvious end-effector site of an MJCF model, or None.
 

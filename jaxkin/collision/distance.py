@@ -1,0 +1,226 @@
+"""Signed distances between convex primitives in the world frame (positive apart, negative in
+penetration), batched over any leading axes, jit-able, with finite gradients everywhere.
+
+Primitives, each a few arrays whose leading axes broadcast NumPy-style:
+
+| primitive | arrays | meaning |
+|---|---|---|
+| sphere | `c (..., 3)`, `r (...)` | centre, radius |
+| capsule | `a, b (..., 3)`, `r (...)` | segment end points, radius (a == b is a sphere) |
+| box | `R (..., 3, 3)`, `c (..., 3)`, `h (..., 3)` | axes as columns, centre, half extents |
+| half-space | `n (..., 3)`, `d (...)` | the solid {x : n.x <= d}, n a unit normal |
+
+Accuracy. Separated pairs get the exact Euclidean distance. Penetrating pairs get minus the
+penetration depth (the shortest translation that separates them) exactly for sphere-sphere,
+sphere-capsule, capsule-capsule whose axes do not cross, sphere-box (centre inside or not),
+capsule-box and box-box (separating-axis theorem over the face normals of the Minkowski
+difference), and every pair with a half-space. Two capsules whose axes cross report
+-(r1 + r2), which is shallower than their true depth; the sign (colliding or not) is exact.
+
+Gradients. Norms go through `safe_norm` (zero gradient at coincident points) and every division
+is guarded with the double-`where` pattern, so touching pairs, coincident centres, parallel or
+zero-length segments and parallel box edges give finite values and gradients. Where the closest
+points are not unique (coincident centres, parallel capsules) the gradient is one valid choice.
+
+References:
+    C. Ericson, Real-Time Collision Detection (2005), 5.1.9 (closest points of two segments) and
+    4.4 (separating-axis test for oriented boxes).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxkin.lie._numerics import safe_norm
+
+__all__ = [
+    "sphere_sphere",
+    "sphere_capsule",
+    "sphere_box",
+    "capsule_capsule",
+    "capsule_box",
+    "box_box",
+    "sphere_halfspace",
+    "capsule_halfspace",
+    "box_halfspace",
+    "point_box",
+    "segment_segment_points",
+]
+
+
+def _dot(a: jax.Array, b: jax.Array) -> jax.Array:
+    return jnp.sum(a * b, axis=-1)
+
+
+def _div(num: jax.Array, den: jax.Array, ok: jax.Array) -> jax.Array:
+    """num / den where `ok`, else 0, with finite gradients on both branches."""
+    return jnp.where(ok, num / jnp.where(ok, den, jnp.ones_like(den)), jnp.zeros_like(num))
+
+
+def _tiny(x: jax.Array) -> float:
+    """Threshold on squared lengths below which a segment or an axis counts as degenerate."""
+    return float(jnp.finfo(x.dtype).eps)
+
+
+def _point_segment(p: jax.Array, a: jax.Array, b: jax.Array) -> jax.Array:
+    """Closest point to p on segment ab (a itself when a == b)."""
+    d = b - a
+    dd = _dot(d, d)
+    t = jnp.clip(_div(_dot(p - a, d), dd, dd > 0), 0.0, 1.0)
+    return a + t[..., None] * d
+
+
+def segment_segment_points(a1, b1, a2, b2) -> tuple[jax.Array, jax.Array]:
+    """Closest points (p1 on a1b1, p2 on a2b2) of two segments (Ericson 5.1.9).
+
+    Zero-length segments are points; parallel segments take p1 at the end a1 side of the
+    overlap. All inputs (..., 3), broadcast; returns two (..., 3) arrays.
+    """
+    d1, d2, r = b1 - a1, b2 - a2, a1 - a2
+    a, e, f = _dot(d1, d1), _dot(d2, d2), _dot(d2, r)
+    c, bb = _dot(d1, r), _dot(d1, d2)
+    tiny = _tiny(a)
+    ok1, ok2 = a > 0, e > 0
+    denom = a * e - bb * bb
+    general = denom > tiny * a * e
+    s = jnp.where(general, jnp.clip(_div(bb * f - c * e, denom, general), 0.0, 1.0), 0.0)
+    # With s fixed, t = (b s + f) / e, then clamp t and recompute s.
+    t = _div(bb * s + f, e, ok2)
+    s_low = jnp.clip(_div(-c, a, ok1), 0.0, 1.0)
+    s_high = jnp.clip(_div(bb - c, a, ok1), 0.0, 1.0)
+    s = jnp.where(t < 0, s_low, jnp.where(t > 1, s_high, s))
+    t = jnp.clip(t, 0.0, 1.0)
+    # Degenerate first segment: s = 0 and t from the point a1 onto the second segment.
+    t_pt = jnp.clip(_div(f, e, ok2), 0.0, 1.0)
+    s = jnp.where(ok1, s, 0.0)
+    t = jnp.where(ok1, jnp.where(ok2, t, 0.0), t_pt)
+    s = jnp.where(ok1 & ~ok2, s_low, s)
+    return a1 + s[..., None] * d1, a2 + t[..., None] * d2
+
+
+def point_box(p: jax.Array, R: jax.Array, c: jax.Array, h: jax.Array) -> jax.Array:
+    """Signed distance from points p (..., 3) to boxes (R (..., 3, 3), c (..., 3), h (..., 3))."""
+    local = jnp.einsum("...ji,...j->...i", R, p - c)
+    q = jnp.abs(local) - h
+    outside = safe_norm(jnp.maximum(q, 0.0))
+    inside = jnp.minimum(jnp.max(q, axis=-1), 0.0)
+    return outside + inside
+
+
+def sphere_sphere(c1, r1, c2, r2) -> jax.Array:
+    """|c1 - c2| - r1 - r2."""
+    return safe_norm(c1 - c2) - r1 - r2
+
+
+def sphere_capsule(c, r, a, b, rc) -> jax.Array:
+    """Distance from the centre to the capsule's segment, minus both radii."""
+    return safe_norm(c - _point_segment(c, a, b)) - r - rc
+
+
+def sphere_box(c, r, R, cb, h) -> jax.Array:
+    """Box signed distance of the centre minus the radius (exact, also when inside)."""
+    return point_box(c, R, cb, h) - r
+
+
+def capsule_capsule(a1, b1, r1, a2, b2, r2) -> jax.Array:
+    """Segment distance minus both radii."""
+    p1, p2 = segment_segment_points(a1, b1, a2, b2)
+    return safe_norm(p1 - p2) - r1 - r2
+
+
+_SIGNS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))  # (8, 3) box corners
+_EDGES = np.array([(i, j) for i in range(8) for j in range(i + 1, 8)
+                   if np.sum(_SIGNS[i] != _SIGNS[j]) == 1])  # (12, 2) corner pairs
+
+
+def _corners(R, c, h) -> jax.Array:
+    """(..., 8, 3) corners of boxes."""
+    signs = jnp.asarray(_SIGNS, dtype=h.dtype)
+    return c[..., None, :] + jnp.einsum("...ij,...kj->...ki", R, signs * h[..., None, :])
+
+
+def _axis_gaps(axes, ok, centre_gap, radius_a, radius_b) -> jax.Array:
+    """Largest separating gap over candidate axes; degenerate axes (ok False) count as -inf."""
+    gap = jnp.abs(centre_gap) - radius_a - radius_b
+    return jnp.max(jnp.where(ok, gap, -jnp.inf), axis=-1)
+
+
+def _unit_axes(v: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Normalised candidate axes (..., k, 3) and their validity mask (..., k)."""
+    sq = jnp.sum(v * v, axis=-1)
+    ok = sq > _tiny(v)
+    n = jnp.sqrt(jnp.where(ok, sq, jnp.ones_like(sq)))
+    return jnp.where(ok[..., None], v / n[..., None], jnp.zeros_like(v)), ok
+
+
+def _box_radius(n, R, h) -> jax.Array:
+    """Half-width of boxes along axes n (..., k, 3): sum_i h_i |n . R_i|."""
+    return jnp.sum(jnp.abs(jnp.einsum("...kj,...ji->...ki", n, R)) * h[..., None, :], axis=-1)
+
+
+def capsule_box(a, b, r, R, c, h) -> jax.Array:
+    """Capsule-box signed distance: exact segment-box distance when apart, separating-axis
+    depth when overlapping, minus the radius."""
+    d = b - a
+    cross = jnp.cross(d[..., None, :], jnp.swapaxes(R, -1, -2))
+    axes = jnp.concatenate([jnp.broadcast_to(jnp.swapaxes(R, -1, -2), cross.shape), cross], -2)
+    n, ok = _unit_axes(axes)
+    ok = ok.at[..., :3].set(True)
+    mid = 0.5 * (a + b)
+    gap = _axis_gaps(n, ok, jnp.einsum("...kj,...j->...k", n, mid - c),
+                     0.5 * jnp.abs(jnp.einsum("...kj,...j->...k", n, d)), _box_radius(n, R, h))
+    corners = _corners(R, c, h)
+    ends = jnp.stack([a, b], axis=-2)
+    d_ends = jnp.maximum(point_box(ends, R[..., None, :, :], c[..., None, :],
+                                   h[..., None, :]), 0.0)
+    a_, b_ = a[..., None, :], b[..., None, :]
+    d_corners = safe_norm(corners - _point_segment(corners, a_, b_))
+    e0, e1 = corners[..., _EDGES[:, 0], :], corners[..., _EDGES[:, 1], :]
+    p1, p2 = segment_segment_points(a_, b_, e0, e1)
+    d_edges = safe_norm(p1 - p2)
+    apart = jnp.minimum(jnp.minimum(jnp.min(d_ends, -1), jnp.min(d_corners, -1)),
+                        jnp.min(d_edges, -1))
+    return jnp.where(gap > 0, apart, gap) - r
+
+
+def box_box(R1, c1, h1, R2, c2, h2) -> jax.Array:
+    """Box-box signed distance: exact distance when apart (corner-box and edge-edge minima),
+    separating-axis depth over the 15 axes when overlapping."""
+    A, B = jnp.swapaxes(R1, -1, -2), jnp.swapaxes(R2, -1, -2)  # rows are the axes
+    cross = jnp.cross(A[..., :, None, :], B[..., None, :, :])
+    cross = cross.reshape(*cross.shape[:-3], 9, 3)
+    A, B = (jnp.broadcast_to(X, (*cross.shape[:-2], 3, 3)) for X in (A, B))
+    n, ok = _unit_axes(jnp.concatenate([A, B, cross], axis=-2))
+    ok = ok.at[..., :6].set(True)
+    gap = _axis_gaps(n, ok, jnp.einsum("...kj,...j->...k", n, c2 - c1),
+                     _box_radius(n, R1, h1), _box_radius(n, R2, h2))
+    k1, k2 = _corners(R1, c1, h1), _corners(R2, c2, h2)
+    exp = (Ellipsis, None, slice(None))
+
+    def corners_in(k, R, c, h):
+        return jnp.min(jnp.maximum(point_box(k, R[..., None, :, :], c[exp], h[exp]), 0.0), -1)
+
+    e1a, e1b = k1[..., _EDGES[:, 0], :], k1[..., _EDGES[:, 1], :]
+    e2a, e2b = k2[..., _EDGES[:, 0], :], k2[..., _EDGES[:, 1], :]
+    p1, p2 = segment_segment_points(e1a[..., :, None, :], e1b[..., :, None, :],
+                                    e2a[..., None, :, :], e2b[..., None, :, :])
+    d_edges = jnp.min(safe_norm(p1 - p2).reshape(*p1.shape[:-3], 144), -1)
+    apart = jnp.minimum(jnp.minimum(corners_in(k1, R2, c2, h2), corners_in(k2, R1, c1, h1)),
+                        d_edges)
+    return jnp.where(gap > 0, apart, gap)
+
+
+def sphere_halfspace(c, r, n, d) -> jax.Array:
+    return _dot(n, c) - d - r
+
+
+def capsule_halfspace(a, b, r, n, d) -> jax.Array:
+    return jnp.minimum(_dot(n, a), _dot(n, b)) - d - r
+
+
+def box_halfspace(R, c, h, n, d) -> jax.Array:
+    return _dot(n, c) - d - jnp.sum(jnp.abs(jnp.einsum("...j,...ji->...i", n, R)) * h, -1)

@@ -1,0 +1,445 @@
+"""jaxkin.collision: primitive signed distances against coal, geometry from URDF (placements
+against Pinocchio + coal) and MJCF (against MuJoCo's mj_geomDistance), mesh sphere covers
+(trimesh), finite gradients at the degenerate cases, robot-level distances and costs."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+
+import jaxkin
+from jaxkin import collision as C
+from jaxkin.collision import distance as D
+
+coal = pytest.importorskip("coal")
+Rot = pytest.importorskip("scipy.spatial.transform").Rotation
+
+
+def _erd() -> pathlib.Path | None:
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    p = pathlib.Path(dist.locate_file("cmeel.prefix/share/example-robot-data/robots"))
+    return p if p.is_dir() else None
+
+
+ERD = _erd()
+needs_erd = pytest.mark.skipif(ERD is None, reason="example-robot-data is not installed")
+
+
+def _coal_distance(g1, T1, g2, T2) -> float:
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    req.enable_signed_distance = True
+    tf = lambda T: coal.Transform3s(np.asarray(T[:3, :3]), np.asarray(T[:3, 3]))  # noqa: E731
+    return coal.distance(g1, tf(T1), g2, tf(T2), req, res)
+
+
+def _pose(R, c) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, c
+    return T
+
+
+# ------------------------------------------------------------------------------------------------
+# Primitive pairs against coal
+# ------------------------------------------------------------------------------------------------
+
+
+def _random_scenes(n: int, seed: int, spread: float):
+    rng = np.random.default_rng(seed)
+    s = {
+        "R1": Rot.random(n, random_state=rng).as_matrix(),
+        "R2": Rot.random(n, random_state=rng).as_matrix(),
+        "c1": rng.normal(size=(n, 3)) * spread, "c2": rng.normal(size=(n, 3)) * spread,
+        "h1": rng.uniform(0.03, 0.3, (n, 3)), "h2": rng.uniform(0.03, 0.3, (n, 3)),
+        "r1": rng.uniform(0.02, 0.2, n), "r2": rng.uniform(0.02, 0.2, n),
+        "L1": rng.uniform(0.05, 0.5, n), "L2": rng.uniform(0.05, 0.5, n),
+    }
+    nrm = rng.normal(size=(n, 3))
+    s["n"] = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+    s["d"] = rng.normal(size=n) * 0.2
+    for k in "12":
+        half = (s["L" + k] / 2)[:, None] * s["R" + k][:, :, 2]
+        s["a" + k], s["b" + k] = s["c" + k] - half, s["c" + k] + half
+    return s
+
+
+PAIRS = ("sphere-sphere", "sphere-capsule", "sphere-box", "capsule-capsule", "capsule-box",
+         "box-box", "sphere-halfspace", "capsule-halfspace", "box-halfspace")
+ROWS = 48  # every scene below has this many rows, so each jitted function compiles once per dtype
+SCENE_KEYS = ("R1", "R2", "w1", "w2", "c1", "c2", "h1", "h2", "r1", "r2", "a1", "b1", "a2", "b2",
+              "n", "d")
+
+
+def _kernels(s: dict) -> jax.Array:
+    """(ROWS, 9) distances of every pair kind, rotations R exp(w) (w = 0 in the scenes)."""
+    R1, R2 = s["R1"] @ jaxkin.so3.exp(s["w1"]), s["R2"] @ jaxkin.so3.exp(s["w2"])
+    sph = lambda k: (s["c" + k], s["r" + k])  # noqa: E731
+    cap = lambda k: (s["a" + k], s["b" + k], s["r" + k])  # noqa: E731
+    box1, box2 = (R1, s["c1"], s["h1"]), (R2, s["c2"], s["h2"])
+    hs = (s["n"], s["d"])
+    return jnp.stack([
+        D.sphere_sphere(*sph("1"), *sph("2")), D.sphere_capsule(*sph("1"), *cap("2")),
+        D.sphere_box(*sph("1"), *box2), D.capsule_capsule(*cap("1"), *cap("2")),
+        D.capsule_box(*cap("1"), *box2), D.box_box(*box1, *box2),
+        D.sphere_halfspace(*sph("1"), *hs), D.capsule_halfspace(*cap("1"), *hs),
+        D.box_halfspace(*box1, *hs)], axis=-1)
+
+
+KERNELS = jax.jit(_kernels)
+KERNEL_GRADS = jax.jit(jax.grad(lambda s: jnp.sum(_kernels(s))))
+
+
+def _as(s: dict, dtype) -> dict:
+    return {k: jnp.asarray(s[k], dtype) for k in SCENE_KEYS}
+
+
+def _coal_shape(kind: str, s, k: str, i: int):
+    if kind == "sphere":
+        return coal.Sphere(s["r" + k][i]), _pose(s["R" + k][i], s["c" + k][i])
+    if kind == "capsule":
+        return coal.Capsule(s["r" + k][i], s["L" + k][i]), _pose(s["R" + k][i], s["c" + k][i])
+    if kind == "box":
+        return coal.Box(*(2 * s["h" + k][i])), _pose(s["R" + k][i], s["c" + k][i])
+    return coal.Halfspace(s["n"][i], s["d"][i]), np.eye(4)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    s = _random_scenes(ROWS, seed=1, spread=0.12)
+    s["w1"] = s["w2"] = np.zeros((ROWS, 3))
+    return s
+
+
+def test_primitive_distances_match_coal(scene):
+    """Random relative poses, a good share penetrating for every kind: equal to coal's signed
+    distance to 1e-9 m in float64 and 2e-5 m in float32."""
+    want = np.array([[_coal_distance(*_coal_shape(kind.split("-")[0], scene, "1", i),
+                                     *_coal_shape(kind.split("-")[1], scene, "2", i))
+                      for kind in PAIRS] for i in range(ROWS)])
+    assert np.all((want < 0).sum(0) >= 4) and np.all((want > 0).sum(0) >= 4)
+    np.testing.assert_allclose(np.asarray(KERNELS(_as(scene, jnp.float64))), want, atol=1e-9)
+    got = KERNELS(_as(scene, jnp.float32))
+    assert got.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(got), want, atol=2e-5)
+
+
+def test_gradients_match_finite_differences(scene):
+    """Per row, the gradient along random directions equals central differences (float64);
+    rotations move on SO(3) (R exp(w)), since off it the box's corner and face formulas differ."""
+    s = _as(scene, jnp.float64)
+    rng = np.random.default_rng(3)
+    v = {k: jnp.asarray(rng.normal(size=x.shape) * (k not in ("R1", "R2"))) for k, x in s.items()}
+    g = KERNEL_GRADS(s)
+    along = sum(jnp.sum((g[k] * v[k]).reshape(ROWS, -1), axis=1) for k in s)
+    eps = 1e-6
+    plus = KERNELS({k: s[k] + eps * v[k] for k in s}).sum(-1)
+    minus = KERNELS({k: s[k] - eps * v[k] for k in s}).sum(-1)
+    np.testing.assert_allclose(np.asarray(along), np.asarray((plus - minus) / (2 * eps)),
+                               atol=1e-5, rtol=1e-5)
+
+
+def _degenerate_scene(scene) -> dict:
+    """Rows where every kind is degenerate at once: coincident centres and capsules, touching
+    pairs, parallel and zero-length capsules, aligned boxes, a face lying on the half-space."""
+    s = {k: np.array(x, copy=True) for k, x in scene.items()}
+    e = np.eye(3)
+    for i in range(ROWS):
+        kind = i % 4
+        s["R1"][i] = s["R2"][i] = e
+        s["h1"][i] = s["h2"][i] = 0.2
+        s["r1"][i], s["r2"][i] = 0.1, 0.2
+        s["n"][i], s["d"][i] = (0, 0, 1), 0.0
+        if kind == 0:  # everything coincident
+            s["c1"][i] = s["c2"][i] = s["a1"][i] = s["a2"][i] = 0
+            s["b1"][i] = s["b2"][i] = (1, 0, 0)
+        elif kind == 1:  # touching spheres and boxes (face to face), box on the plane
+            s["c1"][i], s["c2"][i] = (0, 0, 0.2), (0.3, 0, 0.2)
+            s["a1"][i], s["b1"][i], s["a2"][i], s["b2"][i] = (0, 0, 0), (1, 0, 0), (0, 0.3, 0), (
+                1, 0.3, 0)
+        elif kind == 2:  # parallel, overlapping capsules; box corner to corner
+            s["c1"][i], s["c2"][i] = (0, 0, 0), (0.4, 0.4, 0.4)
+            s["a1"][i], s["b1"][i], s["a2"][i], s["b2"][i] = (0, 0, 0), (1, 0, 0), (0.5, 0.1, 0), (
+                1.5, 0.1, 0)
+        else:  # zero-length capsules at the centres
+            s["c1"][i], s["c2"][i] = (0.1, 0, 0), (0.1, 0, 0)
+            s["a1"][i] = s["b1"][i] = (0.1, 0, 0)
+            s["a2"][i] = s["b2"][i] = (0.1, 0, 0)
+    return s
+
+
+@pytest.mark.parametrize("dtype", (jnp.float32, jnp.float64))
+def test_gradients_finite_at_degenerate_cases(scene, dtype):
+    """Touching pairs, coincident centres, parallel/coincident/zero-length capsules, aligned
+    boxes: finite values and gradients in both dtypes, closed-form values where known."""
+    s = _as(_degenerate_scene(scene), dtype)
+    d = np.asarray(KERNELS(s))
+    g = KERNEL_GRADS(s)
+    assert np.all(np.isfinite(d))
+    for k, x in g.items():
+        assert x.dtype == dtype and np.all(np.isfinite(np.asarray(x))), k
+    t = 1e-6 if dtype == jnp.float32 else 1e-12
+    np.testing.assert_allclose(d[0, [0, 3, 5]], [-0.3, -0.3, -0.4], atol=t)  # coincident
+    np.testing.assert_allclose(d[1, [0, 5, 8]], [0.0, -0.1, 0.0], atol=t)  # touching
+    np.testing.assert_allclose(d[2, [3, 5]], [-0.2, 0.0], atol=t)  # parallel; corners
+
+
+# ------------------------------------------------------------------------------------------------
+# The Panda's collision URDF: placements and distances against Pinocchio + coal
+# ------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def panda():
+    if ERD is None:
+        pytest.skip("example-robot-data is not installed")
+    urdf = ERD / "panda_description/urdf/panda_collision.urdf"
+    robot = jaxkin.load_urdf(urdf, dtype=jnp.float64)
+    geom = C.from_urdf(robot, urdf)
+    fns = {
+        "self": jax.jit(lambda q: C.self_distances(robot, geom, q)),
+        "world": jax.jit(lambda q, o: C.world_distances(robot, geom, q, o)),
+        "hit": jax.jit(lambda g, q: C.in_collision(robot, g, q)),
+        "cost": jax.jit(lambda q: C.collision_cost(robot, geom, q, margin=0.05)),
+    }
+    return robot, geom, urdf, fns
+
+
+def _pinocchio_geometry(urdf):
+    pin = pytest.importorskip("pinocchio")
+    model = pin.buildModelFromUrdf(str(urdf))
+    gm = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION,
+                               package_dirs=[str(ERD.parent)])
+    return pin, model, gm
+
+
+def _pin_q(robot, model, q):
+    """jaxkin q (7 arm + 1 finger) -> Pinocchio's (both fingers, the mimic one copied)."""
+    out = np.zeros(model.nq)
+    for k, name in enumerate(model.names[1:]):
+        src = name if name in robot.joint_names else "panda_finger_joint1"
+        out[model.joints[k + 1].idx_q] = q[robot.joint_index(src)]
+    return out
+
+
+def _coal_objects(pin, model, gm, qp):
+    """[(link name, coal shape, world pose)], URDF cylinders as capsules (as jaxkin takes them)."""
+    data, gd = model.createData(), pin.GeometryData(gm)
+    pin.updateGeometryPlacements(model, data, gm, gd, qp)
+    out = []
+    for k, obj in enumerate(gm.geometryObjects):
+        shape = obj.geometry
+        if isinstance(shape, coal.Cylinder):
+            shape = coal.Capsule(shape.radius, 2 * shape.halfLength)
+        out.append((model.frames[obj.parentFrame].name, shape, gd.oMg[k].homogeneous))
+    return out
+
+
+@needs_erd
+def test_panda_self_distances_match_coal(panda):
+    """Per link pair, the smallest primitive distance equals coal's over the same primitives
+    placed by Pinocchio (cylinders as the capsules jaxkin uses)."""
+    robot, geom, urdf, fns = panda
+    pin, model, gm = _pinocchio_geometry(urdf)
+    rng = np.random.default_rng(0)
+    lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
+    qs = lo + (hi - lo) * rng.uniform(size=(3, robot.num_joints))
+    d = np.asarray(fns["self"](jnp.asarray(qs)))
+    links = C.self_pair_links(geom)
+    for q, dq in zip(qs, d, strict=True):
+        objs = _coal_objects(pin, model, gm, _pin_q(robot, model, q))
+        for i, j in sorted(set(links)):
+            ni, nj = geom.link_names[i], geom.link_names[j]
+            want = min(_coal_distance(s1, T1, s2, T2) for l1, s1, T1 in objs if l1 == ni
+                       for l2, s2, T2 in objs if l2 == nj)
+            got = min(x for x, p in zip(dq, links, strict=True) if p == (i, j))
+            assert got == pytest.approx(want, abs=1e-9), (ni, nj)
+
+
+@needs_erd
+def test_panda_world_distances_match_coal(panda):
+    """Sphere, box and half-space obstacles; batched over configurations and scenes."""
+    robot, geom, urdf, fns = panda
+    pin, model, gm = _pinocchio_geometry(urdf)
+    T_box = _pose(Rot.from_euler("xyz", [0.3, -0.2, 0.5]).as_matrix(), [0.5, 0.1, 0.4])
+    obs = C.obstacles(spheres=([[0.3, 0.0, 0.6], [0.0, 0.4, 0.3]], [0.1, 0.05]),
+                      capsules=([[0.4, -0.3, 0.0]], [[0.4, -0.3, 0.8]], [0.05]),
+                      boxes=([T_box], [[0.1, 0.2, 0.05]]), halfspaces=([[0, 0, 1]], [0.05]),
+                      dtype=jnp.float64)
+    shapes = [(coal.Sphere(0.1), _pose(np.eye(3), [0.3, 0.0, 0.6])),
+              (coal.Sphere(0.05), _pose(np.eye(3), [0.0, 0.4, 0.3])),
+              (coal.Capsule(0.05, 0.8), _pose(np.eye(3), [0.4, -0.3, 0.4])),
+              (coal.Box(0.2, 0.4, 0.1), T_box), (coal.Halfspace(np.array([0., 0, 1]), 0.05),
+                                                 np.eye(4))]
+    q = np.array([0.3, 0.4, -0.2, -1.8, 0.1, 1.9, 0.5, 0.02])
+    # Two scenes (the second shifted) against three configurations: a (3, 2) batch.
+    shift = jnp.asarray([0.0, 1.0])
+    scenes = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), obs)
+    scenes = dataclasses.replace(scenes, sphere_center=scenes.sphere_center
+                                 + shift[:, None, None])
+    qb = jnp.broadcast_to(jnp.asarray(q), (3, 1, robot.num_joints))
+    db = np.asarray(fns["world"](qb, scenes))
+    assert db.shape == (3, 2, geom.num_primitives, 5)
+    d = db[2, 0]
+    np.testing.assert_allclose(db[:, 1, :, 2:], db[:, 0, :, 2:], atol=1e-12)
+    assert np.all(db[0, 1, :, :2] != db[0, 0, :, :2])
+    objs = _coal_objects(pin, model, gm, _pin_q(robot, model, q))
+    # Match primitives by link and by value: per link and obstacle, the minimum.
+    plinks = geom.primitive_links
+    for link in set(plinks):
+        name = geom.link_names[link]
+        for m, (s2, T2) in enumerate(shapes):
+            want = min(_coal_distance(s1, T1, s2, T2) for l1, s1, T1 in objs if l1 == name)
+            got = min(d[k, m] for k in range(len(plinks)) if plinks[k] == link)
+            assert got == pytest.approx(want, abs=1e-9), (name, m)
+
+
+@needs_erd
+def test_panda_pairs_cost_and_collision(panda):
+    """Pair lists (SRDF, pruning), in_collision against the distances, a smooth cost with
+    finite-difference gradients, and the float32 path."""
+    robot, geom, urdf, fns = panda
+    srdf = ERD / "panda_description/srdf/panda.srdf"
+    g_srdf = C.from_urdf(robot, urdf, srdf=srdf)
+    disabled = {tuple(sorted(p)) for p in C.read_srdf(srdf)}
+    assert not disabled & {tuple(sorted(p)) for p in g_srdf.pair_names()}
+    assert set(g_srdf.pairs) < set(geom.pairs)
+    adjacent = ("panda_link3", "panda_link4")
+    assert adjacent not in geom.pair_names() and ("panda_link0", "panda_link7") in \
+        geom.pair_names()
+    pruned = C.prune_pairs(robot, geom, samples=300, chunk=300)
+    assert set(pruned.pairs) <= set(geom.pairs) and 0 < len(pruned.pairs) < len(geom.pairs)
+    q_home = jnp.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.02])
+    q_folded = jnp.array([0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.02])  # forearm on the arm
+    qs = jnp.stack([q_home, q_folded])
+    # link1 and link3's shapes overlap in every configuration: pruning drops the pair, after
+    # which the home configuration is free and the folded one is not.
+    assert float(fns["self"](q_home).min()) < 0
+    assert ("panda_link1", "panda_link3") not in pruned.pair_names()
+    hit = fns["hit"](pruned, qs)
+    d = np.asarray(C.self_distances(robot, pruned, qs))
+    np.testing.assert_array_equal(np.asarray(hit), d.min(-1) < 0)
+    assert not bool(hit[0]) and bool(hit[1])
+    c = fns["cost"](qs)
+    assert c.shape == (2,) and float(c[1]) > 0
+    check_grads(lambda q: fns["cost"](q), (q_folded + 0.01,), order=1, modes=("rev",),
+                atol=1e-5, rtol=1e-5)
+
+
+def test_penalty_is_c1():
+    d = jnp.linspace(-0.1, 0.1, 2001, dtype=jnp.float64)
+    p = C.penalty(d, 0.05)
+    dp = jax.jit(jax.vmap(jax.grad(lambda x: C.penalty(x, 0.05))))(d)
+    assert float(p[-1]) == 0.0 and np.all(np.diff(np.asarray(p)) <= 0)
+    assert np.max(np.abs(np.diff(np.asarray(dp)))) < 1e-2
+
+
+# ------------------------------------------------------------------------------------------------
+# Meshes and MJCF
+# ------------------------------------------------------------------------------------------------
+
+
+@needs_erd
+def test_mesh_cover_within_tolerance():
+    """Every vertex of the Panda's link-7 collision mesh lies in the union of the spheres, and
+    no sphere sticks out of the mesh by more than the tolerance (trimesh's signed distance)."""
+    trimesh = pytest.importorskip("trimesh")
+    path = ERD / "panda_description/meshes/collision/link7.stl"
+    v, f = C.mesh.load_mesh(path)
+    tol = 0.02
+    c, r = C.cover_mesh(v, f, tol)
+    assert 0 < len(r) < 64
+    inside = np.min(np.linalg.norm(v[:, None] - c[None], axis=-1) - r[None], axis=1)
+    assert inside.max() <= 1e-12
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(200, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    pts = (c[:, None] + r[:, None, None] * u[None]).reshape(-1, 3)
+    depth = trimesh.proximity.signed_distance(trimesh.Trimesh(v, f), pts)  # > 0 inside
+    assert depth.min() >= -tol - 1e-9
+
+
+@needs_erd
+def test_panda_mesh_urdf_geometry():
+    """The mesh URDF loads as spheres on every link with a mesh (coarse tolerance)."""
+    urdf = ERD / "panda_description/urdf/panda.urdf"
+    robot = jaxkin.load_urdf(urdf)
+    geom = C.from_urdf(robot, urdf, mesh_tolerance=0.04)
+    assert len(geom.capsule_link) == 0 and len(geom.box_link) == 8  # the fingers' pads
+    assert {geom.link_names[i] for i in geom.links} >= {f"panda_link{k}" for k in range(8)}
+
+
+MJCF = """
+<mujoco>
+  <worldbody>
+    <geom type="plane" size="1 1 0.1"/>
+    <body name="b1" pos="0 0 0.5">
+      <joint name="j1" type="hinge" axis="0 0 1"/>
+      <geom name="s" type="sphere" size="0.1" pos="0.1 0 0"/>
+      <geom name="c" type="capsule" size="0.05 0.2" pos="0 0.2 0" euler="0.3 0.2 0"/>
+      <body name="b2" pos="0.5 0 0">
+        <joint name="j2" type="hinge" axis="0 1 0"/>
+        <geom name="b" type="box" size="0.1 0.05 0.2" euler="0 0.4 0.1"/>
+        <geom name="y" type="cylinder" size="0.05 0.1" pos="0 0 0.3"/>
+        <geom name="e" type="ellipsoid" size="0.05 0.15 0.08" pos="0.2 0 0" euler="0.5 0 0"/>
+        <geom name="v" type="sphere" size="0.3" contype="0" conaffinity="0"/>
+      </body>
+    </body>
+    <geom name="probe" type="sphere" size="0.05" pos="0.45 0.35 0.6"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_mjcf_geoms_against_mujoco():
+    """Exact kinds equal mj_geomDistance to a probe sphere; cylinder and ellipsoid are covered
+    conservatively (distance <= MuJoCo's); the visual-only and world geoms are left out."""
+    mujoco = pytest.importorskip("mujoco")
+    m = mujoco.MjModel.from_xml_string(MJCF)
+    robot = jaxkin.load_mjcf(m, dtype=jnp.float64)
+    geom = C.from_mjcf(robot, m)
+    assert geom.num_primitives == 5  # s, c, b, y (capsule), e (capsule)
+    q = np.array([0.4, -0.3])
+    data = mujoco.MjData(m)
+    data.qpos[:] = q
+    mujoco.mj_forward(m, data)
+    probe = m.geom("probe").id
+    obs = C.obstacles(spheres=([[0.45, 0.35, 0.6]], [0.05]), dtype=jnp.float64)
+    d = np.asarray(jax.jit(C.world_distances)(robot, geom, jnp.asarray(q), obs))[:, 0]
+    kinds = geom.primitive_kinds
+    fromto = np.zeros(6)
+    want = {n: mujoco.mj_geomDistance(m, data, m.geom(n).id, probe, 10.0, fromto)
+            for n in "scbye"}
+    order = {"sphere": ["s"], "capsule": ["c", "y", "e"], "box": ["b"]}
+    got = {}
+    for kind, names in order.items():
+        vals = [d[k] for k in range(len(kinds)) if kinds[k] == kind]
+        got.update(zip(names, vals, strict=True))
+    for n in "scb":
+        assert got[n] == pytest.approx(want[n], abs=1e-6), n
+    for n in "ye":
+        assert got[n] <= want[n] + 1e-9, n
+
+
+def test_from_links_and_errors():
+    robot = jaxkin.robots.ur5()
+    geom = C.from_links(robot, 0.04)
+    assert len(geom.capsule_link) == len(robot.joints)
+    d = jax.jit(C.self_distances)(robot, geom, jnp.zeros((2, 6)))
+    assert d.shape == (2, len(C.self_pair_links(geom)))
+    with pytest.raises(ValueError, match="another robot"):
+        C.self_distances(jaxkin.robots.panda(), geom, jnp.zeros(7))
+    with pytest.raises(ValueError, match="box poses"):
+        C.obstacles(boxes=(np.eye(3)[None], np.ones((1, 3))))
+    with pytest.raises(ValueError, match="no collision geometry"):
+        C.from_spheres(robot, {})
+    with pytest.raises(ValueError, match="closest"):
+        C.from_spheres(robot, {"nope": [(0, 0, 0, 0.1)]})
