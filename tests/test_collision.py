@@ -204,12 +204,14 @@ def panda():
     urdf = ERD / "panda_description/urdf/panda_collision.urdf"
     robot = jaxkin.load_urdf(urdf, dtype=jnp.float64)
     geom = C.from_urdf(robot, urdf)
+    pruned = C.prune_pairs(robot, geom, samples=300, chunk=300)
     fns = {
         "self": jax.jit(lambda q: C.self_distances(robot, geom, q)),
         "world": jax.jit(lambda q, o: C.world_distances(robot, geom, q, o)),
-        "hit": jax.jit(lambda g, q: C.in_collision(robot, g, q)),
+        "hit": jax.jit(lambda g, q: (C.in_collision(robot, g, q), C.self_distances(robot, g, q))),
         "cost": jax.jit(lambda q: C.collision_cost(robot, geom, q, margin=0.05)),
     }
+    fns["pruned"] = pruned
     return robot, geom, urdf, fns
 
 
@@ -315,7 +317,7 @@ def test_panda_pairs_cost_and_collision(panda):
     adjacent = ("panda_link3", "panda_link4")
     assert adjacent not in geom.pair_names() and ("panda_link0", "panda_link7") in \
         geom.pair_names()
-    pruned = C.prune_pairs(robot, geom, samples=300, chunk=300)
+    pruned = fns["pruned"]
     assert set(pruned.pairs) <= set(geom.pairs) and 0 < len(pruned.pairs) < len(geom.pairs)
     q_home = jnp.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.02])
     q_folded = jnp.array([0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.02])  # forearm on the arm
@@ -324,9 +326,8 @@ def test_panda_pairs_cost_and_collision(panda):
     # which the home configuration is free and the folded one is not.
     assert float(fns["self"](q_home).min()) < 0
     assert ("panda_link1", "panda_link3") not in pruned.pair_names()
-    hit = fns["hit"](pruned, qs)
-    d = np.asarray(C.self_distances(robot, pruned, qs))
-    np.testing.assert_array_equal(np.asarray(hit), d.min(-1) < 0)
+    hit, d = fns["hit"](pruned, qs)
+    np.testing.assert_array_equal(np.asarray(hit), np.asarray(d).min(-1) < 0)
     assert not bool(hit[0]) and bool(hit[1])
     c = fns["cost"](qs)
     assert c.shape == (2,) and float(c[1]) > 0
@@ -443,3 +444,41 @@ def test_from_links_and_errors():
         C.from_spheres(robot, {})
     with pytest.raises(ValueError, match="closest"):
         C.from_spheres(robot, {"nope": [(0, 0, 0, 0.1)]})
+
+
+# ------------------------------------------------------------------------------------------------
+# Collision-aware IK
+# ------------------------------------------------------------------------------------------------
+
+
+@needs_erd
+def test_collision_aware_ik(panda):
+    """q_ref reaches target 0 exactly but its forearm is in an obstacle: the collision-aware
+    solve reaches the same target (FK) with every checked pair apart (coal on Pinocchio's
+    placements). Target 1 lies inside a second obstacle: reported as failure."""
+    robot, _, urdf, fns = panda
+    geom = fns["pruned"]
+    q_ref = jnp.array([0.2, 0.3, 0.0, -1.8, 0.0, 2.0, 0.6, 0.02])
+    q_back = q_ref.at[0].set(-2.5)
+    T = jaxkin.link_pose(robot, jnp.stack([q_ref, q_back]), "panda_hand")
+    Ts = jaxkin.forward_kinematics(robot, q_ref)
+    above_elbow = Ts[robot.link_index("panda_link4"), :3, 3] + jnp.array([0.0, 0.0, 0.1])
+    hand_back = T[1, :3, 3]
+    scene = C.obstacles(spheres=(jnp.stack([above_elbow, hand_back]), jnp.full(2, 0.05)),
+                        dtype=jnp.float64)
+    assert float(C.min_distance(robot, geom, q_ref, scene)) < 0  # the seed collides
+    res, clearance = C.solve_ik(robot, geom, T, "panda_hand", obstacles=scene,
+                                q0=jnp.stack([q_ref, q_back]), margin=0.02)
+    assert bool(res.success[0]) and not bool(res.success[1])
+    T_got = np.asarray(jaxkin.link_pose(robot, res.q[0], "panda_hand"))
+    np.testing.assert_allclose(T_got, np.asarray(T[0]), atol=1e-5)
+    assert float(clearance[0]) >= 0 and float(clearance[1]) < 0
+    # coal on the same primitives, placed by Pinocchio at the returned configuration
+    pin, model, gm = _pinocchio_geometry(urdf)
+    objs = _coal_objects(pin, model, gm, _pin_q(robot, model, np.asarray(res.q[0])))
+    ball = (coal.Sphere(0.05), _pose(np.eye(3), np.asarray(above_elbow)))
+    assert min(_coal_distance(s1, T1, *ball) for _, s1, T1 in objs) >= 0
+    names = set(geom.pair_names())
+    pairs = [_coal_distance(s1, T1, s2, T2) for l1, s1, T1 in objs for l2, s2, T2 in objs
+             if (l1, l2) in names]
+    assert len(pairs) > 10 and min(pairs) >= 0

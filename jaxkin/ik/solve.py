@@ -4,7 +4,8 @@
 
 Targets have any leading batch axes. Each target gets `restarts` seeds solved side by side in
 the same batch (the first is `q0` when given, the rest uniform within the limits); the best
-seed is kept (a converged one first, then the lowest cost). See `jaxkin.ik.numerical` for how
+seed is kept (a converged one first, then the lowest cost; with a `nullspace` objective, the
+converged seed with the lowest secondary cost). See `jaxkin.ik.numerical` for how
 the batch shares one loop, how converged elements freeze and how stalled ones re-seed.
 
 `active=` solves for a subset of the joints and holds the others exactly at `q0`. Every
@@ -190,6 +191,9 @@ def _seeded_solve(robot, target, weights, q0, key, pool, links, o):
     ok, _, _ = _ok(robot, q_sol, r, weights, o)
     c = 0.5 * jnp.sum((r * weights) ** 2, axis=(-1, -2))
     score = (~ok).astype(dtype) + c / (1.0 + c)
+    secondary = _secondary(o["nullspace"], rg(robot), links)
+    if secondary is not None:  # among seeds that meet the task, the lowest secondary cost
+        score = jnp.where(ok, jax.nn.sigmoid(secondary[0](q_sol)).astype(dtype), score)
     best = jnp.argmin(score.reshape(B, restarts), axis=-1)
 
     def pick(x):
