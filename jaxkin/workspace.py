@@ -281,13 +281,16 @@ def _init_state(shape, n_bins: int, dtype) -> dict:
     }
 
 
-@functools.partial(jax.jit, static_argnames=("link", "chunk", "shape", "part", "bins"))
+@functools.partial(jax.jit, static_argnames=("link", "chunk", "shape", "part", "bins",
+                                             "admissible"))
 def _accumulate(robot, key, start, num_valid, state, origin, voxel_size, centre, axis_point,
-                axis, *, link, chunk, shape, part, bins):
+                axis, *, link, chunk, shape, part, bins, admissible=None):
     """Draw one chunk of samples and add it to the accumulators (all on the device)."""
     dtype = robot.dtype
     q = sample_configurations(robot, key, chunk, start=start)
     valid = jnp.arange(chunk) < num_valid
+    if admissible is not None:  # e.g. collision-free: the others are not counted anywhere
+        valid = valid & admissible(robot, q)
     p = link_pose(robot, q, link)[:, :3, 3]
     mu = _volume(jacobian(robot, q, link, "world_aligned"), part)
 
@@ -347,6 +350,7 @@ def reachability_map(
     direction_bins: tuple[int, int] = (15, 32),
     centre=None,
     progress: bool = False,
+    admissible=None,
 ) -> ReachabilityMap:
     """Voxel reachability map of a link from `samples` uniformly drawn configurations.
 
@@ -369,6 +373,11 @@ def reachability_map(
         direction_bins: (n_el, n_az) equal-area direction bins of the boundary estimate.
         centre: (3,) point the reach is measured from (default: origin of the first joint).
         progress: show a progress bar on stderr (tqdm if installed, else a text bar).
+        admissible: optional callable admissible(robot, q (chunk, n)) -> (chunk,) bool, e.g.
+            `jaxkin.collision.collision_free` for a collision-free map (a table, a wall);
+            samples where it is False are left out of every statistic (``outside``
+            included), so counts are of admissible samples. Compiled as part of the chunk
+            function (a static argument: pass the same object to reuse the compilation).
     Returns:
         The `ReachabilityMap`.
     Raises:
@@ -412,7 +421,8 @@ def reachability_map(
     geometry = (jnp.asarray(c, dtype), jnp.asarray(axis_point, dtype), jnp.asarray(axis, dtype))
     bar = progress_bar(samples, f"workspace {robot.name}:{link}", unit="samples",
                        enabled=progress)
-    kw = dict(link=link, chunk=chunk, shape=shape, part=part, bins=(n_el, n_az))
+    kw = dict(link=link, chunk=chunk, shape=shape, part=part, bins=(n_el, n_az),
+              admissible=admissible)
     for start in range(0, samples, chunk):
         n_valid = min(chunk, samples - start)
         state = _accumulate(robot, jkey, start, n_valid, state, origin, vs, *geometry, **kw)

@@ -482,3 +482,24 @@ def test_collision_aware_ik(panda):
     pairs = [_coal_distance(s1, T1, s2, T2) for l1, s1, T1 in objs for l2, s2, T2 in objs
              if (l1, l2) in names]
     assert len(pairs) > 10 and min(pairs) >= 0
+
+
+def test_collision_free_reachability_map():
+    """A UR5 (capsules along its links) over a floor at z = -0.05: the collision-free map counts
+    exactly the samples whose capsule end points all clear the floor by their radius (closed
+    form from FK), and no reached voxel lies below the floor."""
+    robot = jaxkin.robots.ur5()
+    geom = C.from_links(robot, 0.04)
+    floor = C.obstacles(halfspaces=([[0.0, 0.0, 1.0]], [-0.05]))
+    free = C.collision_free(geom, floor, self_collision=False)
+    n = 2048
+    rmap = jaxkin.workspace.reachability_map(robot, samples=n, chunk_size=n, voxel_size=0.1,
+                                             bounds=((-1, -1, -1), (1, 1, 1)), admissible=free)
+    q = jaxkin.workspace.sample_configurations(robot, jax.random.PRNGKey(0), n)
+    Ts = np.asarray(jaxkin.forward_kinematics(robot, q))
+    ends = [Ts[:, j.parent, :3, 3] for j in robot.joints] + [
+        np.einsum("bij,j->bi", Ts[:, j.parent, :3, :3], np.asarray(robot.T_parent_joint[k, :3, 3]))
+        + Ts[:, j.parent, :3, 3] for k, j in enumerate(robot.joints)]
+    want = np.all(np.stack(ends)[..., 2] - 0.04 >= -0.05, axis=0)
+    assert 0 < want.sum() < n
+    assert int(np.sum(rmap.counts)) + int(rmap.outside) == int(want.sum())

@@ -19,6 +19,7 @@ from jaxkin.collision.geometry import from_mjcf as from_mjcf
 from jaxkin.collision.geometry import from_spheres as from_spheres
 from jaxkin.collision.geometry import from_urdf as from_urdf
 from jaxkin.collision.geometry import read_srdf as read_srdf
+from jaxkin.collision.ik import collision_free as collision_free
 from jaxkin.collision.ik import ik_cost as ik_cost
 from jaxkin.collision.ik import solve_ik as solve_ik
 from jaxkin.collision.mesh import cover_mesh as cover_mesh

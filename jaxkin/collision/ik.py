@@ -1,5 +1,6 @@
-"""Collision-aware inverse kinematics: the smooth collision cost as `solve_ik`'s secondary
-objective, and the clearance of the returned configurations in the success test.
+"""Collision-aware inverse kinematics (the smooth collision cost as `solve_ik`'s secondary
+objective, the clearance of the returned configurations in the success test) and the
+collision-free filter of the workspace maps.
 
     res, clearance = collision.solve_ik(robot, geom, T_target, "panda_hand",
                                         obstacles=scene, margin=0.02)
@@ -20,35 +21,38 @@ import jax
 import jax.numpy as jnp
 
 from jaxkin.collision.geometry import Geometry
-from jaxkin.collision.scene import Obstacles, collision_cost, min_distance
+from jaxkin.collision.scene import Obstacles, collision_cost, in_collision, min_distance
 from jaxkin.ik import solve as pose_ik
 from jaxkin.ik.solve import IKResult
 from jaxkin.model.robot import Robot
 
-__all__ = ["ik_cost", "solve_ik"]
+__all__ = ["ik_cost", "collision_free", "solve_ik"]
 
 
-class _Cost:
-    """collision_cost as cost(robot, q), hashed by the identity of its geometry and obstacles,
-    so that solve_ik (which treats the callable as static) reuses its compiled program for the
-    same scene objects."""
+class _Bound:
+    """collision_cost (kind "cost") or not in_collision (kind "free") as f(robot, q), hashed by
+    the identity of its geometry and obstacles, so that solve_ik and the workspace maps (which
+    treat the callable as static) reuse their compiled programs for the same scene objects."""
 
-    def __init__(self, geom, obstacles, margin: float, self_collision: bool) -> None:
-        self.geom, self.obstacles = geom, obstacles
+    def __init__(self, kind: str, geom, obstacles, margin: float, self_collision: bool) -> None:
+        self.kind, self.geom, self.obstacles = kind, geom, obstacles
         self.margin, self.self_collision = float(margin), bool(self_collision)
 
     def _key(self):
-        return (id(self.geom), id(self.obstacles), self.margin, self.self_collision)
+        return (self.kind, id(self.geom), id(self.obstacles), self.margin, self.self_collision)
 
     def __hash__(self) -> int:
         return hash(self._key())
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, _Cost) and self._key() == other._key()
+        return isinstance(other, _Bound) and self._key() == other._key()
 
     def __call__(self, robot: Robot, q: jax.Array) -> jax.Array:
-        return collision_cost(robot, self.geom, q, self.obstacles, margin=self.margin,
-                              self_collision=self.self_collision)
+        if self.kind == "cost":
+            return collision_cost(robot, self.geom, q, self.obstacles, margin=self.margin,
+                                  self_collision=self.self_collision)
+        return ~in_collision(robot, self.geom, q, self.obstacles, margin=self.margin,
+                             self_collision=self.self_collision)
 
 
 def ik_cost(geom: Geometry, obstacles: Obstacles | None = None, *, margin: float = 0.02,
@@ -63,7 +67,15 @@ def ik_cost(geom: Geometry, obstacles: Obstacles | None = None, *, margin: float
     """
     if not margin > 0:
         raise ValueError(f"margin: expected a positive distance in metres, got {margin}")
-    return _Cost(geom, obstacles, margin, self_collision)
+    return _Bound("cost", geom, obstacles, margin, self_collision)
+
+
+def collision_free(geom: Geometry, obstacles: Obstacles | None = None, *, margin: float = 0.0,
+                   self_collision: bool = True) -> Callable:
+    """free(robot, q (..., n)) -> (...,) bool, True where every clearance is >= `margin`: the
+    `admissible=` filter of `jaxkin.workspace.reachability_map` for collision-free maps.
+    Compares equal for the same geometry and obstacles objects (see `ik_cost`)."""
+    return _Bound("free", geom, obstacles, margin, self_collision)
 
 
 def solve_ik(robot: Robot, geom: Geometry, target, link=None, *,
