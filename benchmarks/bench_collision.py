@@ -134,7 +134,7 @@ def main(argv=None) -> None:
         for q in qs:
             coal_min(q)
         per = (time.perf_counter() - t0) / m
-        rows.append({"library": "coal loop" + (f" (x{B // m} extrapolated)" if m < B else ""),
+        rows.append({"library": "coal loop" + (f" (x{B / m:.3g} extrapolated)" if m < B else ""),
                      "dtype": "float64", "B": B, "compile_s": 0.0, "median_s": per * B,
                      "cfg_per_s": 1.0 / per})
     print_table(rows, ["library", "dtype", "B", "compile_s", "median_s", "cfg_per_s"])

@@ -13,6 +13,7 @@ distances, costs, pair pruning), `ik` (collision terms for `jaxkin.solve_ik`).
 """
 
 from jaxkin.collision import distance as distance
+from jaxkin.collision import mesh as mesh
 from jaxkin.collision.geometry import Geometry as Geometry
 from jaxkin.collision.geometry import from_links as from_links
 from jaxkin.collision.geometry import from_mjcf as from_mjcf
@@ -34,3 +35,10 @@ from jaxkin.collision.scene import prune_pairs as prune_pairs
 from jaxkin.collision.scene import self_distances as self_distances
 from jaxkin.collision.scene import self_pair_links as self_pair_links
 from jaxkin.collision.scene import world_distances as world_distances
+
+__all__ = [
+    "distance", "mesh", "Geometry", "from_urdf", "from_mjcf", "from_spheres", "from_links",
+    "read_srdf", "cover_mesh", "Obstacles", "obstacles", "placed", "self_distances",
+    "self_pair_links", "world_distances", "min_distance", "in_collision", "collision_cost",
+    "penalty", "prune_pairs", "ik_cost", "collision_free", "solve_ik",
+]
