@@ -503,3 +503,37 @@ def test_collision_free_reachability_map():
     want = np.all(np.stack(ends)[..., 2] - 0.04 >= -0.05, axis=0)
     assert 0 < want.sum() < n
     assert int(np.sum(rmap.counts)) + int(rmap.outside) == int(want.sum())
+
+
+@needs_erd
+def test_ur5_mesh_spheres_bracket_coal_mesh_distances():
+    """UR5 with its collision meshes: per link pair, the distance between the sphere covers is
+    at most coal's mesh-mesh distance (the spheres cover the meshes) and at least that minus
+    twice the tolerance plus the hull slack (they stick out by at most the tolerance)."""
+    pin = pytest.importorskip("pinocchio")
+    urdf = ERD / "ur_description/urdf/ur5_robot.urdf"
+    robot = jaxkin.load_urdf(urdf, dtype=jnp.float64)
+    tol = 0.05
+    geom = C.from_urdf(robot, urdf, mesh_tolerance=tol)
+    model = pin.buildModelFromUrdf(str(urdf))
+    gm = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION,
+                               package_dirs=[str(ERD.parent.parent)])
+    rng = np.random.default_rng(1)
+    qs = rng.uniform(-np.pi, np.pi, (3, robot.num_joints))
+    d = np.asarray(jax.jit(C.self_distances)(robot, geom, jnp.asarray(qs)))
+    links = C.self_pair_links(geom)
+    checked = 0
+    for q, dq in zip(qs, d, strict=True):
+        qp = np.zeros(model.nq)
+        for k, name in enumerate(model.names[1:]):
+            qp[model.joints[k + 1].idx_q] = q[robot.joint_index(name)]
+        objs = _coal_objects(pin, model, gm, qp)
+        for i, j in sorted(set(links)):
+            ni, nj = geom.link_names[i], geom.link_names[j]
+            want = min(_coal_distance(s1, T1, s2, T2) for l1, s1, T1 in objs if l1 == ni
+                       for l2, s2, T2 in objs if l2 == nj)
+            got = min(x for x, p in zip(dq, links, strict=True) if p == (i, j))
+            if want > 0:  # coal's mesh-mesh distance is unsigned in penetration
+                assert got <= want + 1e-9 and got >= want - 2 * tol - 0.02, (ni, nj, got, want)
+                checked += 1
+    assert checked > 20
