@@ -1,7 +1,8 @@
 """Collision-aware IK: a Panda reaching into a shelf, every solution clear of the boards.
 
 The Panda is read with its primitive collision model (example-robot-data's
-``panda_collision.urdf``: spheres and cylinders, the cylinders taken as capsules), or, without
+``panda_collision.urdf``: spheres and cylinders, the cylinders taken as capsules; the
+self-collision pairs its SRDF disables are left out), or, without
 example-robot-data, jaxkin's bundled Panda with capsules along its links. In front of it stands
 a shelf of oriented boxes (two boards, two side walls and a back wall) above a floor
 half-space 0.1 m under the base (the base link's shapes reach 8 cm below its origin).
@@ -42,9 +43,10 @@ def panda():
         urdf = None
     if urdf is not None and urdf.is_file():
         robot = jaxkin.load_urdf(urdf)
-        geom = collision.from_urdf(robot, urdf)
-        # Shapes of the approximate model that overlap in every configuration.
-        geom = collision.prune_pairs(robot, geom, samples=500, chunk=500)
+        # The SRDF's <disable_collisions>: pairs that never meet, or whose approximate shapes
+        # overlap in every configuration.
+        srdf = urdf.parents[1] / "srdf" / "panda.srdf"
+        geom = collision.from_urdf(robot, urdf, srdf=srdf)
         return robot, geom, "panda_hand"
     robot = jaxkin.robots.panda()
     return robot, collision.from_links(robot, 0.05), robot.tip_link

@@ -55,6 +55,9 @@ class _Bound:
                              self_collision=self.self_collision)
 
 
+_clearance = jax.jit(min_distance, static_argnames=("self_collision",))
+
+
 def ik_cost(geom: Geometry, obstacles: Obstacles | None = None, *, margin: float = 0.02,
             self_collision: bool = True) -> Callable:
     """cost(robot, q) -> scalar on one configuration, for ``solve_ik(nullspace=...)`` (lm,
@@ -116,7 +119,7 @@ def solve_ik(robot: Robot, geom: Geometry, target, link=None, *,
     cost = ik_cost(geom, obstacles, margin=margin, self_collision=self_collision)
     res = pose_ik.solve_ik(robot, target, link, restarts=restarts, nullspace=cost,
                           nullspace_gain=nullspace_gain, **kwargs)
-    clearance = min_distance(robot, geom, jax.lax.stop_gradient(res.q), obstacles,
-                             self_collision=self_collision)
+    clearance = _clearance(robot, geom, jax.lax.stop_gradient(res.q), obstacles,
+                           self_collision=self_collision)
     return res._replace(success=res.success & (clearance >= jnp.zeros_like(clearance))), \
         clearance
