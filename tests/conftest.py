@@ -4,7 +4,17 @@ Strict promotion turns any silent float32 -> float64 upcast inside jaxkin into a
 "caller's dtype is kept" convention is checked by every test that runs in float32.
 """
 
-import jax
+import os
+
+# XLA:CPU compile time is mostly LLVM's optimisation passes, which the tests' small batches do
+# not need. Measured on a quiet 2-core machine (2026-12-22): test_mr_ch45 + test_kernel took
+# 113 s wall / 133 s CPU with the flag and 134 s / 170 s without. Numerics are the same IEEE
+# operations; benchmarks never run under it. Subprocesses started by tests inherit it.
+if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                               + " --xla_backend_optimization_level=0").strip()
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
