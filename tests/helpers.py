@@ -40,7 +40,7 @@ def random_rotvec(seed: int, shape, scale: float = np.pi, dtype=np.float64) -> n
 
 
 def swap_halves(x):
-    """Swap the two 3-blocks of a 6-vector (or the rows/cols of a 6x6): angular-first <-> linear-first.
+    """Swap the 3-blocks of a 6-vector (or the rows/cols of a 6x6): angular <-> linear first.
 
     jaxlie and Pinocchio order twists (linear, angular); jaxkin and Modern Robotics order them
     (angular, linear). This is the one place the tests convert between the two.

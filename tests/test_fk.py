@@ -15,9 +15,9 @@ from jaxkin.model.robot import RobotBuilder
 from tests.helpers import BATCH_SHAPES, DTYPES, tol
 
 
-def _T(R=np.eye(3), p=(0.0, 0.0, 0.0)):
+def _T(R=None, p=(0.0, 0.0, 0.0)):
     T = np.eye(4)
-    T[:3, :3] = R
+    T[:3, :3] = np.eye(3) if R is None else R
     T[:3, 3] = p
     return T
 
@@ -123,7 +123,7 @@ def test_rolling_contact_rolls_without_slipping():
         assert np.isclose(np.linalg.norm(T0[:3, 3] - contact[:3]), rc)
         # Its material point on the child disc is momentarily at rest.
         material = np.linalg.inv(T0) @ contact
-        velocity = jax.jacfwd(lambda t: T(t) @ material)(theta)
+        velocity = jax.jacfwd(lambda t, T=T, m=material: T(t) @ m)(theta)
         np.testing.assert_allclose(velocity, 0.0, atol=1e-12)
 
 

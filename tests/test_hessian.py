@@ -353,8 +353,8 @@ def test_hessian_on_a_base_and_on_a_stack():
     based = robot.with_base(T_b)
     for frame in ("space", "world_aligned", "body"):
         H = jaxkin.hessian(based, q, frame=frame)
-        ref = jax.vmap(jax.jacfwd(
-            lambda qq, T, frame=frame: jaxkin.jacobian(robot.with_base(T), qq, frame=frame)))(q, T_b)
+        ref = jax.vmap(jax.jacfwd(lambda qq, T, frame=frame: jaxkin.jacobian(
+            robot.with_base(T), qq, frame=frame)))(q, T_b)
         np.testing.assert_allclose(H, ref, atol=1e-12)
         np.testing.assert_allclose(jaxkin.jacobian_dot(based, q, None, qd, frame=frame),
                                    jnp.einsum("bain,bn->bai", ref, qd), atol=1e-12)

@@ -90,7 +90,7 @@ def test_every_cli_command_of_the_readme_runs(tmp_path, monkeypatch, capsys):
 
 def test_every_example_in_the_readme_accepts_small(capsys):
     names = re.findall(r"\| `examples/(\w+)\.py` \|", README)
-    assert len(names) == len(list((ROOT / "examples").glob("*.py"))) == 8
+    assert sorted(names) == sorted(p.stem for p in (ROOT / "examples").glob("*.py"))
     for name in names:
         spec = importlib.util.spec_from_file_location(f"readme_{name}", ROOT / "examples" /
                                                       f"{name}.py")
