@@ -42,13 +42,18 @@ def test_compiled_programs_are_written_and_read_back(tmp_path, restore_jax_cache
     robot = jaxkin.robots.planar_3r()
     q = jnp.asarray([0.1, 0.2, 0.3], robot.dtype)
 
-    def fk(r, q):  # a fresh function object each time: no in-memory jit cache to hit
-        return jaxkin.link_pose(r, q, "link3")
+    def make_fk():  # a fresh function object each time (same name): no in-memory cache to hit
+        def fk(r, q):
+            return jaxkin.link_pose(r, q, "link3")
 
-    jax.block_until_ready(jax.jit(fk)(robot, q))
+        return fk
+
+    jax.block_until_ready(jax.jit(make_fk())(robot, q))
     written = set(os.listdir(directory))
     assert any(name.startswith("jit_fk") for name in written)
-    jax.clear_caches()  # forget the in-memory executables; the disk copy must serve
+    # No jax.clear_caches(): it would drop every executable of this test worker. A fresh
+    # function traces and lowers anew, so its compile goes to the persistent cache, which must
+    # serve it (a hit and no miss below).
     events: list[str] = []
 
     def listen(event: str, **kwargs) -> None:
@@ -56,7 +61,7 @@ def test_compiled_programs_are_written_and_read_back(tmp_path, restore_jax_cache
 
     jax.monitoring.register_event_listener(listen)
     try:
-        compiled = jax.jit(fk).lower(robot, q).compile()
+        compiled = jax.jit(make_fk()).lower(robot, q).compile()
     finally:
         jax.monitoring.unregister_event_listener(listen)
     assert "/jax/compilation_cache/cache_hits" in events
