@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -50,3 +53,14 @@ def swap_halves(x):
         idx = np.r_[3:6, 0:3]
         return x[..., idx, :][..., :, idx]
     return np.concatenate([x[..., 3:6], x[..., 0:3]], axis=-1)
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def load_example(name: str):
+    """examples/NAME.py imported as a module (its main() is then called in-process)."""
+    spec = importlib.util.spec_from_file_location(f"jaxkin_example_{name}", EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

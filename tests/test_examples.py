@@ -8,24 +8,16 @@ not on recorded outputs.
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"jaxkin_example_{name}", EXAMPLES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from tests.helpers import load_example
 
 
 def test_learned_ik_training_through_fk_beats_the_untrained_net(capsys):
-    s = _load("learned_ik").main(["--small"])
+    s = load_example("learned_ik").main(["--small"])
     assert "trained net" in capsys.readouterr().out
     assert s["dtype"] == "float64" and s["all_finite"]
     # The untrained net answers ~ the centre pose: targets are 0.1-0.3 m away from it.
@@ -38,11 +30,11 @@ def test_learned_ik_training_through_fk_beats_the_untrained_net(capsys):
 
 def test_learned_ik_rejects_bad_flags():
     with pytest.raises(SystemExit):
-        _load("learned_ik").main(["--steps", "0"])
+        load_example("learned_ik").main(["--steps", "0"])
 
 
 def test_calibration_recovers_dh_errors_to_the_noise_level(capsys):
-    s = _load("calibration").main(["--small"])
+    s = load_example("calibration").main(["--small"])
     out = capsys.readouterr().out
     assert "recovered" in out and "calibrated model" in out
     assert len(s["names"]) == 23 and "d_2" not in s["names"]
@@ -60,7 +52,7 @@ def test_calibration_recovers_dh_errors_to_the_noise_level(capsys):
 
 
 def test_trajectory_optimisation_tracks_the_circle_inside_limits(capsys):
-    module = _load("trajectory_optimization")
+    module = load_example("trajectory_optimization")
     s = module.main(["--small"])
     assert "min manipulability" in capsys.readouterr().out
     assert s["all_finite"] and s["barrier"]
@@ -81,7 +73,7 @@ def test_trajectory_optimisation_tracks_the_circle_inside_limits(capsys):
 
 def test_from_modern_robotics_matches_the_package():
     pytest.importorskip("modern_robotics")
-    s = _load("from_modern_robotics").main(["--small"])
+    s = load_example("from_modern_robotics").main(["--small"])
     assert s["have_modern_robotics"] and s["n"] == 200
     assert len(s["example_diffs"]) == 8
     for name, diff in s["example_diffs"].items():
@@ -99,7 +91,7 @@ def test_from_modern_robotics_matches_the_package():
 
 
 def test_pick_grid_numerical_ik_lands_on_analytic_branches(capsys):
-    s = _load("pick_grid").main(["--small"])
+    s = load_example("pick_grid").main(["--small"])
     assert "agreement" in capsys.readouterr().out
     assert s["targets"] == 50
     # Closed form: every grasp of this grid is reachable, and each valid branch reproduces
@@ -115,7 +107,7 @@ def test_pick_grid_numerical_ik_lands_on_analytic_branches(capsys):
 
 
 def test_workspace_map_respects_the_reach_bound_and_plots(tmp_path):
-    module = _load("workspace_map")
+    module = load_example("workspace_map")
     s = module.main(["--small", "--out", str(tmp_path)])
     # Triangle inequality on the DH table: no sample may lie beyond it (the grid is the box
     # around that ball, so none falls outside), and 20,000 samples get within a few percent

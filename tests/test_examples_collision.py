@@ -11,21 +11,14 @@ import numpy as np
 import pytest
 
 import jaxkin
+from tests.helpers import load_example
 
 coal = pytest.importorskip("coal")
 pin = pytest.importorskip("pinocchio")
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"jaxkin_example_{name}", EXAMPLES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_collision_ik_solutions_reach_and_clear_the_shelf(capsys):
-    module = _load("collision_ik")
+    module = load_example("collision_ik")
     s = module.main(["--small"])
     assert "success" in capsys.readouterr().out
     assert s["targets"] == 4 and s["success"] >= 0.75

@@ -1,18 +1,12 @@
 """examples/resolved_rate.py at a small size: it tracks the circle and respects the limits."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "resolved_rate.py"
+from tests.helpers import load_example
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("resolved_rate_example", EXAMPLE)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_example("resolved_rate")
 
 
 def test_resolved_rate_tracks_circle_within_limits(capsys):
