@@ -14,6 +14,13 @@ if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
                                + " --xla_backend_optimization_level=0").strip()
 
+# The CLI turns on JAX's persistent compilation cache in the user's cache directory, and
+# in-process `cli.main` calls would leave it on for the rest of their xdist worker: both
+# workers then read and write one directory at once, and a worker segfaulted in JAX's cache
+# read (compilation_cache.get_executable_and_time). Tests that check the cache give it a
+# private directory and turn it on themselves (test_cache, test_cli's subprocesses).
+os.environ["JAXKIN_NO_CACHE"] = "1"
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
