@@ -25,6 +25,7 @@ import numpy as np
 from jaxkin.collision import distance as D
 from jaxkin.collision.geometry import KINDS, Geometry
 from jaxkin.kinematics.fk import forward_kinematics
+from jaxkin.model import cspace
 from jaxkin.model.robot import Robot
 
 __all__ = ["Obstacles", "obstacles", "placed", "self_distances", "self_pair_links",
@@ -358,26 +359,23 @@ def prune_pairs(robot: Robot, geom: Geometry, *, samples: int = 2000, seed: int 
                 always: float = 0.95, chunk: int = 500) -> Geometry:
     """Drop link pairs that random configurations show to be always or never in collision.
 
-    As MoveIt's setup assistant: `samples` configurations uniform within the joint limits
-    (±pi for unbounded joints); a pair colliding in at least `always` of them is dropped (it
-    cannot be avoided, so checking it only blocks every solution), as is a pair that never
-    collides.
+    As MoveIt's setup assistant: `samples` configurations uniform over the configuration
+    space (`jaxkin.cspace.sample`: within the limits, circles on (-pi, pi], spherical joints
+    from the Haar measure, unlimited linear coordinates within ±pi m); a pair colliding in at
+    least `always` of them is dropped (it cannot be avoided, so checking it only blocks every
+    solution), as is a pair that never collides.
 
     Returns:
         The geometry with the remaining pairs.
     """
-    lo = np.where(np.isfinite(np.asarray(robot.lower)), np.asarray(robot.lower), -np.pi)
-    hi = np.where(np.isfinite(np.asarray(robot.upper)), np.asarray(robot.upper), np.pi)
-    rng = np.random.default_rng(seed)
+    qs = cspace.sample(robot, jax.random.PRNGKey(seed), (samples,), unbounded_range=np.pi)
     links = self_pair_links(geom)
     pairs = sorted(set(links))
     col = np.asarray([pairs.index(p) for p in links], np.int64)
     hits = np.zeros(len(pairs))
     fn = jax.jit(lambda q: self_distances(robot, geom, q))
     for start in range(0, samples, chunk):
-        n = min(chunk, samples - start)
-        q = (lo + (hi - lo) * rng.uniform(size=(n, robot.num_joints))).astype(robot.dtype)
-        d = np.asarray(fn(jnp.asarray(q)))
+        d = np.asarray(fn(qs[start:start + chunk]))
         hits += [np.sum(np.min(d[:, col == k], axis=1) < 0) for k in range(len(pairs))]
     keep = [p for p, h in zip(pairs, hits, strict=True) if 0 < h < always * samples]
     return dataclasses.replace(geom, pairs=tuple(keep))
