@@ -643,9 +643,9 @@ class RobotBuilder:
         dtype = jnp.result_type(float) if dtype is None else dtype
         n = len(joint_order)
 
-        def arr(values, shape):
+        def arr(values, shape):  # cast on the host: no conversion program per leaf
             a = np.asarray(values, dtype=np.float64).reshape(shape)
-            return jnp.asarray(a, dtype=dtype)
+            return jnp.asarray(a.astype(np.dtype(dtype)), dtype=dtype)
 
         eye = np.eye(4)
         robot = Robot(
