@@ -91,6 +91,36 @@ def test_unreachable_targets_fail_finitely_and_leave_the_others_alone():
     np.testing.assert_allclose(np.asarray(res.q)[ok], np.asarray(alone.q)[ok], atol=1e-12)
 
 
+def test_fewer_slots_than_elements_give_the_same_answers():
+    """The batch loop as a queue: with 5 slots for 24 elements (uneven queues, slots handed
+    on mid-loop), every element gets exactly the answer it gets with a slot of its own, the
+    unreachable ones included (their uniform re-seeds are drawn per element)."""
+    from jaxkin.ik import numerical, problem
+
+    robot, link, _, T = targets("panda")
+    far = np.asarray(T).copy()
+    far[::3, :3, 3] += np.array([3.0, 0.0, 0.0])
+    links = problem.parse_links(robot, link)[0]
+    tgt = jnp.asarray(far)[:, None]
+    lo, hi, _ = problem.limits(robot)
+    q_init = problem.sample(jax.random.PRNGKey(2), (B,), lo, hi, jnp.float64)
+
+    def run(slots):
+        return numerical.newton_loop(
+            robot, tgt, links, q_init, jnp.ones((1, 6)), jax.random.PRNGKey(3), method="lm",
+            pos_tol=1e-6, rot_tol=1e-5, max_iters=40, attempt_iters=10, slots=slots)
+
+    alone, queued = run(B), run(5)
+    np.testing.assert_array_equal(np.asarray(queued[1]), np.asarray(alone[1]))
+    for a, b in zip(alone, queued, strict=True):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=1e-12)
+    pos = np.linalg.norm(np.asarray(queued[2])[:, 0, 3:], axis=-1)
+    reach = np.ones(B, bool)
+    reach[::3] = False
+    assert np.all(pos[~reach] > 1.0) and np.mean(pos[reach] < 1e-6) >= 0.4  # uniform seeds
+    assert np.all(np.asarray(queued[1]) <= 40)
+
+
 def test_tight_tolerance_is_honoured_in_float64():
     robot, link, _, T = targets("ur5", seed=4, n=8)
     res = jaxkin.solve_ik(robot, T, link, pos_tol=1e-9, rot_tol=1e-9)

@@ -1,17 +1,23 @@
 """Batched Newton-type IK loops: Levenberg-Marquardt (default) and Newton-Raphson (MR 6.2).
 
 Both run as one `lax.while_loop` over the whole flattened batch (targets x restarts), never as
-a vmapped while_loop, and every element carries its own state:
+a vmapped while_loop, and every element carries its own state. The batch is a queue worked
+through a fixed number of slots (all elements for batches up to `MIN_SLOTS`, a quarter of the
+batch above; `default_slots`):
 
-* an element that meets the tolerance is frozen: its q stops changing and its cost no longer
-  enters any decision, so a target's answer never depends on the others in the batch;
-* the loop stops when every element is frozen or after `max_iters` iterations, so the shared
-  iteration count (the slowest element) is the only coupling: a batch costs
-  (iterations of its slowest element) x (batch size) evaluations of FK and the Jacobian;
+* an element that meets the tolerance, or has spent its `max_iters` iterations, writes its
+  best configuration back and hands its slot to the next element of the queue, so converged
+  elements stop costing: a batch costs about (sum of its elements' iterations) / slots loop
+  iterations, not max_iters x batch size. The loop ends when the last element finishes;
+* an element's answer depends only on its own target, seed and re-seed candidates (uniform
+  re-seeds are drawn per element and re-seed count), never on the rest of the batch;
 * an element that stalls (no convergence within `attempt_iters` iterations of its current
   seed, or damping at its ceiling) is re-seeded in place, from its next nearest-pose candidate
   while they last and then from uniform samples within the limits; the best configuration it
-  has visited is kept.
+  has visited is kept;
+* with several devices, each device's part of the batch is its own queue (`queues`), so a
+  batch sharded over them is never gathered across devices; only the loop's stop test is
+  reduced over the batch.
 
 Joint limits: a coordinate resting on a bound whose descent direction points out of the box
 leaves the step (the active set), so the other joints compensate instead of the clip stalling
@@ -38,6 +44,8 @@ from jaxkin.model.robot import Robot
 
 # Damping schedule of Levenberg-Marquardt: initial value, factor on success / on failure.
 LAM0, LAM_DOWN, LAM_UP, LAM_COST = 1e-2, 0.3, 4.0, 2.0
+# Batches up to this size give every element its own slot (see `default_slots`).
+MIN_SLOTS = 256
 # Largest null-space step per iteration (rad): keeps the primary task's drift second order.
 NULLSPACE_MAX_STEP = 0.05
 
@@ -49,8 +57,12 @@ class _Eval(NamedTuple):
 
 
 class _State(NamedTuple):
-    it: jax.Array
-    key: jax.Array
+    it: jax.Array        # loop iterations so far
+    next: jax.Array      # the next element of the queue to take a slot
+    elem: jax.Array      # (C,) the element each slot works on (N: empty)
+    fresh: jax.Array     # (C,) the slot's seed is not evaluated yet
+    target: jax.Array    # (C, L, 4, 4) the slots' targets
+    cand: jax.Array | None  # (C, S, n) their re-seed candidates
     q: jax.Array
     ev: _Eval
     cost: jax.Array
@@ -59,11 +71,30 @@ class _State(NamedTuple):
     conv: jax.Array
     attempt: jax.Array
     reseeds: jax.Array
+    age: jax.Array       # (C,) evaluations spent on the slot's element (its budget: max_iters)
     iters: jax.Array
     best_q: jax.Array
     best_cost: jax.Array
     best_r: jax.Array
     best_J: jax.Array
+    out: tuple           # (q (N, n), iterations (N,), r (N, L, 6), J (N, L, 6, n)) written back
+
+
+def default_slots(N: int) -> int:
+    """Slots of one queue of N elements: all of them up to MIN_SLOTS, else a quarter.
+
+    Fewer slots than elements cost a longer loop (the slots' queues of elements run one
+    after the other) but less work per iteration; a quarter of the batch balanced the two on
+    the 7-DOF arms of the benchmark, where most targets converge in 5-30 iterations and a
+    few take the whole budget.
+    """
+    return N if N <= MIN_SLOTS else max(MIN_SLOTS, N // 4)
+
+
+def queues(N: int) -> int:
+    """Independent queues for a batch of N: one per device when N splits evenly over them."""
+    D = jax.device_count()
+    return D if D > 1 and N % D == 0 else 1
 
 
 def _cost(r, w):
@@ -105,6 +136,7 @@ def newton_loop(
     candidates: jax.Array | None = None,
     mask: tuple[bool, ...] | None = None,
     reseed: bool | jax.Array = True,
+    slots: int | None = None,
 ):
     """Run LM or NR on a flattened batch: target (N, L, 4, 4), q_init (N, n).
 
@@ -112,7 +144,8 @@ def newton_loop(
     With a joint `mask` (n,) (True: solved for), the other coordinates keep their values in
     q_init exactly: their Jacobian columns and steps are zero and re-seeds leave them alone.
     `attempt_iters` and `reseed` (False: an element never leaves its seed's basin, as a path
-    step needs) may be traced, so one compiled loop serves both.
+    step needs) may be traced, so one compiled loop serves both. `slots` (default
+    `default_slots`) sets the slots of each queue; slots = N runs every element side by side.
 
     Returns q (N, n), iterations (N,) int32, the residual (N, L, 6) at q and the method's
     Jacobian there (N, L, 6, n): of the residual for LM, the body Jacobian for NR.
@@ -129,13 +162,14 @@ def newton_loop(
     on = None if mask is None else jnp.asarray(mask)
     reseed_on = jnp.asarray(reseed)
 
-    def evaluate(q):
-        return _evaluate(robot, q, target, links, method)
+    def evaluate(q, tgt):
+        return _evaluate(robot, q, tgt, links, method)
 
     def step(state: _State):
         ev = state.ev
-        Jw = (ev.J * w[..., None]).reshape(N, m, n)
-        rw = (ev.step_r * w).reshape(N, m)
+        k = state.q.shape[0]  # the slots
+        Jw = (ev.J * w[..., None]).reshape(k, m, n)
+        rw = (ev.step_r * w).reshape(k, m)
         # Active set of the bounds: a coordinate on a limit whose descent direction points out
         # of the box leaves the step, so the others compensate instead of stalling the clip.
         g = linalg.rmatvec(Jw, rw)  # gradient of the cost
@@ -147,7 +181,7 @@ def newton_loop(
             lam = state.lam * (1.0 + LAM_COST * state.cost)  # scale-aware: larger far from target
             dq = linalg.damped_step(Jw, rw, lam)
         else:
-            dq = linalg.damped_step(Jw, rw, jnp.full((N,), pinv_eps, dtype))
+            dq = linalg.damped_step(Jw, rw, jnp.full((k,), pinv_eps, dtype))
         if nullspace is not None and m < n:
             # Null-space steps only from configurations that meet the task; the next step is
             # then a plain one that removes their second-order drift from the task.
@@ -161,88 +195,134 @@ def newton_loop(
             return dq, jnp.where(state.conv, jnp.max(jnp.abs(dq_ns), axis=-1), jnp.inf)
         return dq, None
 
-    # The first iteration only evaluates the seeds (a zero step from a zero Jacobian), so the
-    # FK + Jacobian program is traced once, inside the loop body.
-    ev0 = jax.eval_shape(evaluate, q_init)
-    ev0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), ev0)
-    inf = jnp.full((N,), jnp.inf, dtype)
-    state = _State(
-        it=jnp.zeros((), jnp.int32),
-        key=key,
-        q=q_init,
-        ev=ev0,
-        cost=inf,
-        lam=jnp.full((N,), LAM0, dtype),
-        done=jnp.zeros((N,), bool),
-        conv=jnp.zeros((N,), bool),
-        attempt=jnp.zeros((N,), jnp.int32),
-        reseeds=jnp.zeros((N,), jnp.int32),
-        iters=jnp.zeros((N,), jnp.int32),
-        best_q=q_init,
-        best_cost=inf,
-        best_r=ev0.r,
-        best_J=ev0.J,
-    )
+    def queue(target, q_init, candidates, offset):
+        """One queue of elements (N, ...) through C slots; element i is number offset + i."""
+        N = target.shape[0]
+        # A slot's first iteration only evaluates its seed (the step from the previous element's
+        # state is discarded), so the FK + Jacobian program is traced once, inside the loop body.
+        C = default_slots(N) if slots is None else max(1, min(int(slots), N))
+        ev0 = jax.eval_shape(evaluate, q_init[:C], target[:C])
+        ev0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), ev0)
+        inf = jnp.full((C,), jnp.inf, dtype)
+        zeros_i = jnp.zeros((C,), jnp.int32)
+        out0 = (q_init, jnp.zeros((N,), jnp.int32), jnp.zeros((N, *ev0.r.shape[1:]), dtype),
+                jnp.zeros((N, *ev0.J.shape[1:]), dtype))
+        state = _State(
+            it=jnp.zeros((), jnp.int32), next=jnp.asarray(C, jnp.int32),
+            elem=jnp.arange(C, dtype=jnp.int32), fresh=jnp.ones((C,), bool), target=target[:C],
+            cand=None if candidates is None else candidates[:C], q=q_init[:C], ev=ev0, cost=inf,
+            lam=jnp.full((C,), LAM0, dtype), done=jnp.zeros((C,), bool),
+            conv=jnp.zeros((C,), bool), attempt=zeros_i, reseeds=zeros_i, age=zeros_i,
+            iters=zeros_i, best_q=q_init[:C], best_cost=inf, best_r=ev0.r, best_J=ev0.J, out=out0)
+        # Every element takes at most max_iters iterations of one slot, so this bound is never
+        # what stops the loop; it only makes the trip count finite by construction.
+        cap = -(-N // C) * max_iters
 
-    def cond(s: _State):
-        return (s.it < max_iters) & ~jnp.all(s.done)
+        def cond(s: _State):
+            return (s.it < cap) & jnp.any(s.elem < N)
 
-    def body(s: _State):
-        key, sub = jax.random.split(s.key)
-        reseed = (reseed_on & ~s.done & ~s.conv
-                  & ((s.attempt >= attempt_iters) | (s.lam >= lam_max)))
-        dq, ns_step = step(s)
-        q_step = P.project(s.q + dq, lo, hi, wrap)
-        q_rand = P.sample(sub, (N,), lo, hi, dtype)
-        if candidates is not None:
-            S = candidates.shape[1]
-            pick = jnp.take_along_axis(
-                candidates, jnp.minimum(s.reseeds, S - 1)[:, None, None], axis=1)[:, 0]
-            q_rand = jnp.where((s.reseeds < S)[:, None], pick, q_rand)
-        if on is not None:  # re-seeds keep the held coordinates, the steps never move them
-            q_rand = jnp.where(on, q_rand, s.q)
-            q_step = jnp.where(on, q_step, s.q)
-        first = s.it == 0
-        q_cand = jnp.where(first, s.q, jnp.where(reseed[:, None], q_rand, q_step))
-        ev = evaluate(q_cand)
-        cost = _cost(ev.r, w)
-        conv = _converged(ev.r, weights, pos_tol, rot_tol)
-        if method == "lm":
-            better = (cost < s.cost) | conv
-            if nullspace is not None:  # null-space steps leave the tolerance to second order;
-                better = better | s.conv  # the next step's primary part corrects it
-        else:
-            better = jnp.ones((N,), bool)
-        accept = (better | reseed | first) & ~s.done
-        sel = accept[:, None]
-        q = jnp.where(sel, q_cand, s.q)
-        ev = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(accept.reshape((N,) + (1,) * (a.ndim - 1)), a, b), ev, s.ev)
-        cost_now = jnp.where(accept, cost, s.cost)
-        lam = jnp.where(reseed | first, LAM0,
-                        jnp.where(better, s.lam * LAM_DOWN, s.lam * LAM_UP))
-        lam = jnp.clip(lam, lam_min, lam_max).astype(dtype)
-        conv_now = jnp.where(accept, conv, s.conv)
-        if ns_step is None:  # no secondary objective, or no null space to move in
-            done = s.done | conv_now
-        else:  # keep moving in the null space until the secondary step is small
-            done = s.done | (conv_now & (ns_step < 10 * pos_tol))
-        if nullspace is None:
-            score = jnp.where(conv_now, -1.0, cost_now).astype(dtype)
-            improve = (score < s.best_cost) | conv_now
-        else:  # among configurations that meet the task, keep the lowest secondary cost
-            h = nullspace[0](q)
-            score = jnp.where(conv_now, -2.0 + jax.nn.sigmoid(h), cost_now).astype(dtype)
-            improve = score < s.best_cost
-        best_q = jnp.where(improve[:, None], q, s.best_q)
-        best_cost = jnp.where(improve, score, s.best_cost)
-        best_r = jnp.where(improve[:, None, None], ev.r, s.best_r)
-        best_J = jnp.where(improve[:, None, None, None], ev.J, s.best_J)
-        attempt = jnp.where(reseed, 0, s.attempt + 1)
-        reseeds = s.reseeds + reseed.astype(jnp.int32)
-        iters = jnp.where(s.done | first, s.iters, s.iters + 1)
-        return _State(s.it + 1, key, q, ev, cost_now, lam, done, conv_now, attempt, reseeds,
-                      iters, best_q, best_cost, best_r, best_J)
+        def uniform_reseeds(elem, reseeds):
+            """(C, n) uniform samples, drawn per element and re-seed count (not per slot or
+            iteration), so an element's answer does not depend on the rest of the batch."""
+            def one(e, k):
+                sub = jax.random.fold_in(jax.random.fold_in(key, e + offset), k)
+                return P.sample(sub, (), lo, hi, dtype)
+            return jax.vmap(one)(elem, reseeds)
 
-    out = jax.lax.while_loop(cond, body, state)
-    return out.best_q, out.iters, out.best_r, out.best_J
+        def body(s: _State):
+            reseed = (reseed_on & ~s.done & ~s.conv & ~s.fresh
+                      & ((s.attempt >= attempt_iters) | (s.lam >= lam_max)))
+            dq, ns_step = step(s)
+            q_step = P.project(s.q + dq, lo, hi, wrap)
+            q_rand = uniform_reseeds(s.elem, s.reseeds)
+            if s.cand is not None:
+                S = s.cand.shape[1]
+                pick = jnp.take_along_axis(
+                    s.cand, jnp.minimum(s.reseeds, S - 1)[:, None, None], axis=1)[:, 0]
+                q_rand = jnp.where((s.reseeds < S)[:, None], pick, q_rand)
+            if on is not None:  # re-seeds keep the held coordinates, the steps never move them
+                q_rand = jnp.where(on, q_rand, s.q)
+                q_step = jnp.where(on, q_step, s.q)
+            first = s.fresh
+            q_cand = jnp.where(first[:, None], s.q, jnp.where(reseed[:, None], q_rand, q_step))
+            ev = evaluate(q_cand, s.target)
+            cost = _cost(ev.r, w)
+            conv = _converged(ev.r, weights, pos_tol, rot_tol)
+            if method == "lm":
+                better = (cost < s.cost) | conv
+                if nullspace is not None:  # null-space steps leave the tolerance to second order;
+                    better = better | s.conv  # the next step's primary part corrects it
+            else:
+                better = jnp.ones((C,), bool)
+            accept = (better | reseed | first) & ~s.done
+            sel = accept[:, None]
+            q = jnp.where(sel, q_cand, s.q)
+            ev = jax.tree_util.tree_map(
+                lambda a, b: jnp.where(accept.reshape((C,) + (1,) * (a.ndim - 1)), a, b), ev, s.ev)
+            cost_now = jnp.where(accept, cost, s.cost)
+            lam = jnp.where(reseed | first, LAM0,
+                            jnp.where(better, s.lam * LAM_DOWN, s.lam * LAM_UP))
+            lam = jnp.clip(lam, lam_min, lam_max).astype(dtype)
+            conv_now = jnp.where(accept, conv, s.conv)
+            if ns_step is None:  # no secondary objective, or no null space to move in
+                done = s.done | conv_now
+            else:  # keep moving in the null space until the secondary step is small
+                done = s.done | (conv_now & (ns_step < 10 * pos_tol))
+            if nullspace is None:
+                score = jnp.where(conv_now, -1.0, cost_now).astype(dtype)
+                improve = (score < s.best_cost) | conv_now
+            else:  # among configurations that meet the task, keep the lowest secondary cost
+                h = nullspace[0](q)
+                score = jnp.where(conv_now, -2.0 + jax.nn.sigmoid(h), cost_now).astype(dtype)
+                improve = score < s.best_cost
+            best_q = jnp.where(improve[:, None], q, s.best_q)
+            best_cost = jnp.where(improve, score, s.best_cost)
+            best_r = jnp.where(improve[:, None, None], ev.r, s.best_r)
+            best_J = jnp.where(improve[:, None, None, None], ev.J, s.best_J)
+            attempt = jnp.where(reseed, 0, s.attempt + 1)
+            reseeds = s.reseeds + reseed.astype(jnp.int32)
+            iters = jnp.where(s.done | first, s.iters, s.iters + 1)
+            age = s.age + 1
+            done = done | (age >= max_iters)
+
+            # Finished elements write their best back and give their slot to the next element of
+            # the queue: converged elements stop costing, and the loop ends with the last one.
+            live = s.elem < N
+            back = jnp.where(live & done, s.elem, N)  # N: dropped
+            out = tuple(o.at[back].set(v, mode="drop")
+                        for o, v in zip(s.out, (best_q, iters, best_r, best_J), strict=True))
+            free = done | ~live
+            new = s.next + jnp.cumsum(free.astype(jnp.int32)) - 1
+            take = free & (new < N)
+            src = jnp.minimum(new, N - 1)
+
+            def refill(fresh_value, kept):
+                m = take.reshape((C,) + (1,) * (kept.ndim - 1))
+                return jnp.where(m, fresh_value, kept)
+
+            elem = jnp.where(take, new, jnp.where(free, N, s.elem)).astype(jnp.int32)
+            q_in = q_init[src]
+            zero = jnp.zeros((C,), jnp.int32)
+            return _State(
+                it=s.it + 1, next=jnp.minimum(s.next + jnp.sum(take, dtype=jnp.int32), N),
+                elem=elem, fresh=take, target=refill(target[src], s.target),
+                cand=None if s.cand is None else refill(candidates[src], s.cand),
+                q=refill(q_in, q), ev=ev, cost=refill(jnp.inf, cost_now), lam=refill(LAM0, lam),
+                done=jnp.where(take, False, done | ~live), conv=refill(False, conv_now),
+                attempt=refill(zero, attempt), reseeds=refill(zero, reseeds),
+                age=refill(zero, age), iters=refill(zero, iters), best_q=refill(q_in, best_q),
+                best_cost=refill(jnp.inf, best_cost), best_r=best_r, best_J=best_J, out=out)
+
+        return jax.lax.while_loop(cond, body, state).out
+
+    D = queues(N)
+    if D == 1:
+        return queue(target, q_init, candidates, 0)
+    # One queue per device: slots only ever take elements of their own part of the batch, so
+    # a batch sharded over devices is never gathered across them.
+    def split(x):
+        return None if x is None else x.reshape(D, N // D, *x.shape[1:])
+
+    outs = jax.vmap(queue)(split(target), split(q_init), split(candidates),
+                           jnp.arange(D, dtype=jnp.int32) * (N // D))
+    return tuple(o.reshape(N, *o.shape[2:]) for o in outs)

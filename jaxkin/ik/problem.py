@@ -161,18 +161,57 @@ def errors(r: jax.Array, weights: jax.Array) -> tuple[jax.Array, jax.Array]:
     return pos, rot
 
 
+def working_dtype(robot: Robot, target, q0):
+    """The dtype a solve works in: q0's if given (floating), else the targets', else the
+    robot's; read from dtypes only, so the same on the host and under tracing."""
+    def floating(x):
+        dt = jax.dtypes.canonicalize_dtype(x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype)
+        return dt if jnp.issubdtype(dt, jnp.floating) else None
+
+    dt = floating(q0) if q0 is not None else None
+    if q0 is not None:
+        return dt if dt is not None else robot.dtype
+    return floating(target) or robot.dtype
+
+
+def check_values(robot: Robot, target, link, weights, q0) -> tuple[tuple[int, ...], int]:
+    """The entry checks that read values, on the host, before the solver is traced.
+
+    `prepare` runs inside the solver's jit, where its value checks see tracers and pass:
+    this makes them first on concrete inputs (targets rigid, weights non-negative and not all
+    zero for a link), with no device computation. Shape errors are left to `prepare`, which
+    raises them while tracing. Returns (task rows: the residual rows with non-zero weight, the
+    number of target elements B).
+    """
+    links, single = parse_links(robot, link)
+    L = len(links)
+    t_shape = tuple(jnp.shape(target))
+    tail = (4, 4) if single else (L, 4, 4)
+    if len(t_shape) < len(tail) or t_shape[-len(tail):] != tail:
+        return tuple(range(6 * L)), 0  # prepare raises the shape error
+    B = int(np.prod(t_shape[:-len(tail)]))
+    if not isinstance(target, jax.core.Tracer):
+        T = np.asarray(target).astype(working_dtype(robot, target, q0))
+        _check_concrete_poses(T[..., None, :, :] if single else T)
+    rows = tuple(range(6 * L))
+    if weights is not None and not isinstance(weights, jax.core.Tracer):
+        w = np.asarray(weights, np.float64)
+        if w.shape == (6,):
+            w = np.broadcast_to(w, (L, 6))
+        if w.shape == (L, 6):
+            check_weight_values(w, [robot.link_names[i] for i in links])
+            rows = tuple(int(i) for i in np.flatnonzero(w.reshape(-1) > 0))
+    return rows, B
+
+
 def prepare(robot: Robot, target, link, weights, q0):
     """Common entry checks: returns (robot in the working dtype, links, single, targets (B, L,
     4, 4), weights (L, 6), q0 (B, n) or None, batch shape)."""
     links, single = parse_links(robot, link)
-    dtype = None
+    dtype = working_dtype(robot, target, q0)
     if q0 is not None:
         q0 = robot.check_q(q0)
-        dtype = q0.dtype
-    t = jnp.asarray(target)
-    if dtype is None:
-        dtype = t.dtype if jnp.issubdtype(t.dtype, jnp.floating) else robot.dtype
-    target = check_targets(t, len(links), single, dtype)
+    target = check_targets(jnp.asarray(target), len(links), single, dtype)
     batch = target.shape[:-3]
     B = int(np.prod(batch)) if batch else 1
     target = target.reshape(B, len(links), 4, 4)

@@ -6,7 +6,8 @@ Targets have any leading batch axes. Each target gets `restarts` seeds solved si
 the same batch (the first is `q0` when given, the rest uniform within the limits); the best
 seed is kept (a converged one first, then the lowest cost; with a `nullspace` objective, the
 converged seed with the lowest secondary cost). See `jaxkin.ik.numerical` for how
-the batch shares one loop, how converged elements freeze and how stalled ones re-seed.
+the batch runs as a queue through one loop (converged elements hand their slot to the next,
+so they stop costing) and how stalled ones re-seed.
 
 `active=` solves for a subset of the joints and holds the others exactly at `q0`. Every
 result says why it succeeded or failed (`IKResult.status`: converged, converged at a
@@ -308,11 +309,12 @@ class _Options(tuple):
         raise KeyError(name)
 
 
-def _prepare(robot, target, link, *, key, q0, active, restarts, method, pos_tol, rot_tol,
+def _prepare(robot, target, link, *, q0, active, restarts, method, pos_tol, rot_tol,
              max_iters, attempt_iters, weights, nullspace, nullspace_gain, cost, optimizer,
              seed_pool):
-    """Every check of the options, at trace time: (robot in the working dtype, links, single,
-    targets (B, L, 4, 4), weights, q0 (B, n), key, pool inputs, options, batch shape)."""
+    """Every check of the options and of the concrete inputs, on the host before tracing:
+    (the link(s) as the solver's static argument, q0 as an array or None, the seed pool
+    size, the static options, the number of target elements)."""
     if method not in METHODS:
         raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
     if (cost is not None or optimizer is not None) and method != "gradient":
@@ -362,21 +364,44 @@ def _prepare(robot, target, link, *, key, q0, active, restarts, method, pos_tol,
         if not ok:
             raise ValueError(f"q0: batch shape {tuple(q0.shape[:-1])} does not broadcast to "
                              f"the targets' batch shape {tuple(t_batch)}")
-    robot_c, links, single, tgt, w, q0b, batch = P.prepare(robot, target, link, weights, q0)
+    rows, B = P.check_values(robot, target, link, weights, q0)
     if mask is not None:
-        P.check_held(robot, q0b, mask)
-    if key is None:
-        key = jax.random.PRNGKey(0)
-    has_q0 = q0b is not None
-    q0_arg = q0b if has_q0 else jnp.zeros((tgt.shape[0], robot.num_joints), tgt.dtype)
-    rows = tuple(range(6 * len(links)))  # rows of the task: the axes with non-zero weight
-    if not isinstance(w, jax.core.Tracer):
-        rows = tuple(int(i) for i in np.flatnonzero(np.asarray(w).reshape(-1) > 0))
+        P.check_held(robot, q0, mask)
     o = _Options(method=method, restarts=restarts, task_rows=rows, pos_tol=pos_tol, rot_tol=rot_tol,
                  max_iters=max_iters, attempt_iters=attempt_iters, nullspace=nullspace,
                  nullspace_gain=nullspace_gain, cost=cost, optimizer=optimizer,
-                 has_q0=has_q0, mask=mask)
-    return robot_c, links, single, tgt, w, q0_arg, key, seed_pool, o, batch
+                 has_q0=q0 is not None, mask=mask)
+    return links[0] if single else links, q0, seed_pool, o, B
+
+
+@functools.partial(jax.jit, static_argnames=("link", "o", "seed_pool"))
+def _solve_ik(robot, target, weights, q0, key, *, link, o, seed_pool):
+    """`solve_ik` after its host-side checks, as one program: the targets' reshape, the seed
+    pool, the loop and the result's shapes (one trace and one cached executable per call
+    signature, instead of a dozen small eager programs around the loop)."""
+    robot_c, links, single, tgt, w, q0b, batch = P.prepare(robot, target, link, weights, q0)
+    n, L = robot.num_joints, len(links)
+    q0_arg = q0b if q0b is not None else jnp.zeros((tgt.shape[0], n), tgt.dtype)
+    key = jax.random.PRNGKey(0) if key is None else key
+    pool, key = _pool(robot_c, w, key, q0_arg, links, seed_pool, o["mask"])
+    out = _solve(robot_c, tgt, w, q0_arg, key, pool, links=links, o=o)
+    return _result(out, batch, single, L, n)
+
+
+@functools.partial(jax.jit, static_argnames=("link", "o", "seed_pool"))
+def _solve_ik_path(robot, targets, weights, q0, key, *, link, o, seed_pool):
+    """`solve_ik_path` after its host-side checks, as one program (see `_solve_ik`)."""
+    robot_c, links, single, tgt, w, q0b, batch = P.prepare(robot, targets, link, weights, q0)
+    n, L = robot.num_joints, len(links)
+    T = batch[-1]
+    B = tgt.shape[0] // T
+    tgt = tgt.reshape(B, T, L, 4, 4)
+    q0_first = (q0b.reshape(B, T, n)[:, 0] if q0b is not None
+                else jnp.zeros((B, n), tgt.dtype))
+    key = jax.random.PRNGKey(0) if key is None else key
+    pool, key = _pool(robot_c, w, key, q0_first, links, seed_pool, o["mask"])
+    out = _solve_path(robot_c, tgt, w, q0_first, key, pool, links=links, o=o)
+    return _result(out, batch, single, L, n)
 
 
 def _pool(robot_c, w, key, q0, links, seed_pool, mask):
@@ -407,6 +432,12 @@ def _result(out, batch, single, L, n, dtype=None) -> IKResult:
         rotation_error=rot.reshape(shape_l), iterations=iters.reshape(batch),
         status=status.reshape(batch), residual=r.reshape(*shape_l, 6),
         target_distance=dist.reshape(shape_l), reach=reach.reshape(shape_l))
+
+
+def _empty_like(robot, target, link, q0) -> IKResult:
+    """The empty result for an empty batch of targets (shapes checked as a solve would)."""
+    _, links, single, tgt, _, _, batch = P.prepare(robot, target, link, None, q0)
+    return _empty(batch, single, len(links), robot.num_joints, tgt.dtype)
 
 
 def _empty(batch, single, L, n, dtype) -> IKResult:
@@ -477,7 +508,7 @@ def solve_ik(
             "newton" (MR 6.2: body twist error and the Jacobian pseudo-inverse) or
             "gradient" (an optax optimiser on the weighted pose error plus `cost`).
         pos_tol, rot_tol: success thresholds in metres and radians (per link), > 0.
-        max_iters: iteration cap of the batch loop, >= 1 (default 100 for lm/newton, 1000 for
+        max_iters: iterations each seed may take, >= 1 (default 100 for lm/newton, 1000 for
             gradient).
         attempt_iters: iterations one seed may take before it is re-seeded in place
             (default 15; pass max_iters to disable re-seeding). lm/newton only.
@@ -511,17 +542,14 @@ def solve_ik(
         KeyError: unknown link or joint name (with the closest names).
     """
     robot, target = _off_base(robot, target, P.parse_links(robot, link)[1], 0)
-    robot_c, links, single, tgt, w, q0_arg, key, seed_pool, o, batch = _prepare(
-        robot, target, link, key=key, q0=q0, active=active, restarts=restarts, method=method,
+    link_s, q0, seed_pool, o, B = _prepare(
+        robot, target, link, q0=q0, active=active, restarts=restarts, method=method,
         pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=attempt_iters,
         weights=weights, nullspace=nullspace, nullspace_gain=nullspace_gain, cost=cost,
         optimizer=optimizer, seed_pool=seed_pool)
-    n, L = robot.num_joints, len(links)
-    if tgt.shape[0] == 0:  # an empty batch of targets: empty results, as FK does
-        return _empty(batch, single, L, n, tgt.dtype)
-    pool, key = _pool(robot_c, w, key, q0_arg, links, seed_pool, o["mask"])
-    out = _solve(robot_c, tgt, w, q0_arg, key, pool, links=links, o=o)
-    return _result(out, batch, single, L, n)
+    if B == 0:  # an empty batch of targets: empty results, as FK does
+        return _empty_like(robot, target, link_s, q0)
+    return _solve_ik(robot, target, weights, q0, key, link=link_s, o=o, seed_pool=seed_pool)
 
 
 @over_robots("targets", "q0")
@@ -579,23 +607,17 @@ def solve_ik_path(
         want = "(..., T, 4, 4)" if single else "(..., T, L, 4, 4)"
         raise ValueError(f"targets: expected shape {want} with T >= 1 poses along each path, "
                          f"got {tuple(t_shape)}")
-    paths, T = t_shape[:-lead], t_shape[-lead]
     robot, targets = _off_base(robot, targets, single, 1)
     if q0 is not None:
         q0 = jnp.asarray(q0)
         if q0.ndim >= 1 and q0.shape[-1] == robot.num_joints:
             q0 = q0[..., None, :]  # one per path, broadcast along the steps
-    robot_c, links, single, tgt, w, q0_arg, key, seed_pool, o, batch = _prepare(
-        robot, targets, link, key=key, q0=q0, active=active, restarts=1, method=method,
+    link_s, q0, seed_pool, o, B = _prepare(
+        robot, targets, link, q0=q0, active=active, restarts=1, method=method,
         pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, attempt_iters=attempt_iters,
         weights=weights, nullspace=nullspace, nullspace_gain=nullspace_gain, cost=cost,
         optimizer=optimizer, seed_pool=seed_pool)
-    n, L = robot.num_joints, len(links)
-    if tgt.shape[0] == 0:
-        return _empty(batch, single, L, n, tgt.dtype)
-    B = tgt.shape[0] // T
-    tgt = tgt.reshape(B, T, L, 4, 4)
-    q0_first = q0_arg.reshape(B, T, n)[:, 0]
-    pool, key = _pool(robot_c, w, key, q0_first, links, seed_pool, o["mask"])
-    out = _solve_path(robot_c, tgt, w, q0_first, key, pool, links=links, o=o)
-    return _result(out, (*paths, T), single, L, n)
+    if B == 0:
+        return _empty_like(robot, targets, link_s, q0)
+    return _solve_ik_path(robot, targets, weights, q0, key, link=link_s, o=o,
+                          seed_pool=seed_pool)
