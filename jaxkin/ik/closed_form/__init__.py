@@ -1,7 +1,9 @@
-"""Closed-form inverse kinematics: every solution of 6-DOF arms with a known structure.
+"""Closed-form inverse kinematics: every solution of 6-DOF arms with a known structure, and
+of 7-DOF SRS arms (KUKA iiwa) for a given arm angle.
 
-Public as `jaxkin.analytic` (and `jaxkin.analytic_ik`). Two modules: `solvers` (the math of
-each structure on its parameters) and `models` (reading those parameters from a `Robot`). The
+Public as `jaxkin.analytic` (and `jaxkin.analytic_ik`). Three modules: `solvers` (the math of
+each 6-DOF structure on its parameters), `models` (reading those parameters from a `Robot`)
+and `srs` (the 7-DOF SRS arm, its parameters and its robot mapping). The
 old path `jaxkin.ik.analytic` re-exports these names for one release (deprecated).
 
 Each solver maps targets T_base_tool (..., 4, 4) to all its closed-form solutions at once:
@@ -22,10 +24,13 @@ solver                        sols   structure
 `puma_ik` (`PumaParameters`)  8      PUMA-type standard DH, a special case of OPW
 `stanford_ik`                 4      RRP + spherical wrist (Stanford arm), d3 >= 0
 `ur_ik` (`URParameters`)      8      three parallel axes, non-spherical wrist (UR family)
-`spherical_wrist`             2      the ZYZ wrist of frames 3 -> 6, reused by the first three
+`spherical_wrist`             2      the ZYZ wrist of frames 3 -> 6, reused by the others
+`srs_ik` (`SRSParameters`)    8      7-DOF SRS arm at an arm angle psi (Shimizu et al. 2008);
+                                     `srs_arm_angle` gives psi of a q, `srs_model` the mapping
 `analytic_ik(robot, ...)`     -      the bundled ur5 / puma560 / stanford_arm (or any robot
                                      with one of these structures): frames, offsets and signs
-                                     mapped from the model itself and checked by FK
+                                     mapped from the model itself and checked by FK; iiwa14
+                                     (any SRS arm) with ``arm_angle=``
 ============================  =====  ==========================================================
 
 Decoupling (Handbook of Robotics, 2nd ed., section 1.7.1; MR section 6.1): for a spherical
@@ -71,12 +76,19 @@ from jaxkin.ik.closed_form.solvers import puma_ik as puma_ik
 from jaxkin.ik.closed_form.solvers import spherical_wrist as spherical_wrist
 from jaxkin.ik.closed_form.solvers import stanford_ik as stanford_ik
 from jaxkin.ik.closed_form.solvers import ur_ik as ur_ik
+from jaxkin.ik.closed_form.srs import SRS_BRANCHES as SRS_BRANCHES
+from jaxkin.ik.closed_form.srs import SRSModel as SRSModel
+from jaxkin.ik.closed_form.srs import SRSParameters as SRSParameters
+from jaxkin.ik.closed_form.srs import srs_arm_angle as srs_arm_angle
+from jaxkin.ik.closed_form.srs import srs_ik as srs_ik
+from jaxkin.ik.closed_form.srs import srs_model as srs_model
 
 __all__ = [
     "ABB_IRB2400_10",
     "KUKA_KR6_R700_SIXX",
     "OPW_BRANCHES",
     "PUMA_BRANCHES",
+    "SRS_BRANCHES",
     "STANFORD_BRANCHES",
     "UR_BRANCHES",
     "UR5_PARAMETERS",
@@ -84,6 +96,8 @@ __all__ = [
     "AnalyticModel",
     "OPWParameters",
     "PumaParameters",
+    "SRSModel",
+    "SRSParameters",
     "StanfordParameters",
     "URParameters",
     "analytic_ik",
@@ -91,6 +105,9 @@ __all__ = [
     "opw_ik",
     "puma_ik",
     "spherical_wrist",
+    "srs_arm_angle",
+    "srs_ik",
+    "srs_model",
     "stanford_ik",
     "ur_ik",
 ]

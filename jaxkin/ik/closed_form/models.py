@@ -27,6 +27,7 @@ from jaxkin.ik.closed_form.solvers import (
     stanford_ik,
     ur_ik,
 )
+from jaxkin.ik.closed_form.srs import srs_analytic_ik
 from jaxkin.lie import host
 from jaxkin.lie._numerics import wrap_angle
 
@@ -406,7 +407,8 @@ def _assemble(R, p):
 
 
 def analytic_ik(
-    robot, target: jax.Array, link: str | None = None, *, within_limits: bool = True
+    robot, target: jax.Array, link: str | None = None, *, within_limits: bool = True,
+    arm_angle=None,
 ) -> AnalyticIKSolutions:
     """All closed-form IK solutions of a bundled (or structurally matching) 6-DOF robot.
 
@@ -424,6 +426,9 @@ def analytic_ik(
             the last joint by fixed joints only.
         within_limits: mark solutions outside the robot's joint limits invalid (after moving
             revolute angles by +-2 pi into the limits where possible). Keyword-only.
+        arm_angle: 7-DOF SRS arms only (`jaxkin.robots.iiwa14()`): (...) arm angles,
+            broadcasting against the target's leading axes; the solutions are those of
+            `srs_ik`, q (..., 8, 7) in `SRS_BRANCHES` order. Keyword-only.
     Returns:
         `AnalyticIKSolutions` with q (..., n_solutions, 6) (8 for UR/PUMA, 4 for Stanford;
         slots as in `UR_BRANCHES` / `PUMA_BRANCHES` / `STANFORD_BRANCHES`) and valid.
@@ -431,6 +436,8 @@ def analytic_ik(
         ValueError: bad target shape, or no solver fits the robot.
     """
     target = check_target(target, "analytic_ik")
+    if arm_angle is not None or robot.num_joints == 7:  # SRS 7-DOF arms: jaxkin...srs
+        return srs_analytic_ik(robot, target, arm_angle, link, within_limits=within_limits)
     model = analytic_model(robot, link)
     R, p = split_pose(target)
     R, p = _apply_const(host.inverse(model.base), R, p, host.inverse(model.tool))
