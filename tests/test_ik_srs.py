@@ -12,6 +12,7 @@ Compile time dominates: one jitted solver per (dtype, shape), batches of B targe
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -26,6 +27,7 @@ pin = pytest.importorskip("pinocchio")
 B = 64  # targets per batch
 K = 6  # arm angles per target in the sweep
 LINK = "iiwa_link_7"
+FIXTURES = Path(__file__).parent / "fixtures"
 TOL64 = 1e-9
 # float32: q comes from atan2 of entries formed in single precision; solutions reproduce the
 # target to ~1e-5 (positions up to ~1.3 m, rotations O(1)), checked at 2e-4 (also near the
@@ -38,16 +40,16 @@ def _robot(dtype=jnp.float64):
     return jaxkin.robots.iiwa14(dtype=dtype)
 
 
-@functools.cache
 def _ik(dtype=jnp.float64, within_limits: bool = True):
+    # analytic_ik compiles its SRS core once per shape and dtype (a jit inside), so the
+    # tests call it eagerly and every robot and call site shares those compilations.
     robot = _robot(dtype)
-    return jax.jit(lambda T, psi: jaxkin.analytic_ik(
-        robot, T, arm_angle=psi, within_limits=within_limits))  # fmt: skip
+    return lambda T, psi: jaxkin.analytic_ik(robot, T, arm_angle=psi,
+                                             within_limits=within_limits)  # fmt: skip
 
 
-@functools.cache
 def _psi():
-    return jax.jit(functools.partial(srs.srs_arm_angle, srs.srs_model(_robot())))
+    return functools.partial(srs.srs_arm_angle, srs.srs_model(_robot()))
 
 
 @functools.cache
@@ -216,30 +218,32 @@ def test_singular_and_unreachable_targets_are_finite(dtype):
         # there the pose check above is the test.
         d = np.max(angle_diff(np.asarray(sol.q)[:8], q[:8, None]), axis=-1)
         assert float(np.max(np.min(d, axis=-1))) < 1e-6
+
     # Gradients through a slot, with respect to the target and the arm angle, are finite.
     def loss(T, psi):
         s = ik(T, psi)
         return jnp.sum(jnp.where(s.valid[..., None], s.q, 0.0)[:, 0] ** 2) + jnp.sum(s.q[:, 5] ** 2)
 
-    gT, gp = jax.grad(loss, argnums=(0, 1))(jnp.asarray(T, dtype), jnp.asarray(psi, dtype))
+    grad = jax.jit(jax.grad(loss, argnums=(0, 1)))
+    gT, gp = grad(jnp.asarray(T, dtype), jnp.asarray(psi, dtype))
     assert np.all(np.isfinite(np.asarray(gT))) and np.all(np.isfinite(np.asarray(gp)))
 
 
-def test_shapes_broadcasting_and_bad_input():
+def test_shapes_broadcasting_and_bad_input(targets):
+    q, T = targets
     robot = _robot()
-    q = random_q(2, seed=3)
-    T = pin_fk(q)
-    psi = np.asarray(_psi()(jnp.asarray(np.pad(q, ((0, B - 2), (0, 0))))))[:2]
-    one = jaxkin.analytic_ik(robot, jnp.asarray(T[0]), arm_angle=jnp.asarray([psi[0], 0.3, 1.0]))
-    assert one.q.shape == (3, 8, 7) and one.valid.shape == (3, 8)
-    both = jaxkin.analytic_ik(robot, jnp.asarray(T), arm_angle=psi[0])  # scalar psi
-    assert both.q.shape == (2, 8, 7)
-    np.testing.assert_allclose(np.asarray(both.q)[0], np.asarray(one.q)[0], atol=1e-12)
-    # The parameter-level solver agrees with the robot-level one (identity base and tool).
+    psi = np.linspace(-3.0, 3.0, 3)
+    # A sweep: targets (2, 1, 4, 4) against arm angles (3,) -> (2, 3, 8, 7).
+    sweep = jaxkin.analytic_ik(robot, jnp.asarray(T[:2, None]), arm_angle=jnp.asarray(psi))
+    assert sweep.q.shape == (2, 3, 8, 7) and sweep.valid.shape == (2, 3, 8)
+    # The parameter-level solver gives the same (the iiwa14's base and tool are identities).
     model = srs.srs_model(robot)
-    direct = srs.srs_ik(model.params, jnp.asarray(T), psi, lower=model.lower, upper=model.upper)
-    np.testing.assert_allclose(np.asarray(direct.q), np.asarray(
-        jaxkin.analytic_ik(robot, jnp.asarray(T), arm_angle=psi).q), atol=1e-12)  # fmt: skip
+    direct = srs.srs_ik(model.params, jnp.asarray(T[:2, None]), psi, lower=model.lower,
+                        upper=model.upper)  # fmt: skip
+    np.testing.assert_array_equal(np.asarray(direct.q), np.asarray(sweep.q))
+    np.testing.assert_array_equal(np.asarray(direct.valid), np.asarray(sweep.valid))
+    err = pose_error(pin_fk(sweep.q), T[:2, None, None])
+    assert float(np.max(np.where(np.asarray(sweep.valid), err, 0.0))) < TOL64
     with pytest.raises(ValueError, match="arm_angle"):
         jaxkin.analytic_ik(robot, jnp.asarray(T))
     with pytest.raises(ValueError, match=r"\(\.\.\., 4, 4\)"):
@@ -248,3 +252,31 @@ def test_shapes_broadcasting_and_bad_input():
         srs.srs_arm_angle(model, jnp.zeros((2, 6)))
     with pytest.raises(ValueError, match="axis"):  # the Panda is 7-DOF but not SRS
         srs.srs_model(jaxkin.robots.panda())
+
+
+def test_urdf_layout_mount_and_tool(targets):
+    """An iiwa in the ROS packages' frame layout, on a tilted mount, with an offset tool:
+    srs_model finds frames, signs and tool; Pinocchio FK of the URDF file is the oracle."""
+    path = str(FIXTURES / "iiwa14_ros.urdf")
+    robot = jaxkin.load_urdf(path, tip="tool")
+    srs.srs_model(jaxkin.load_urdf(path, tip="tool", dtype=jnp.float32))  # maps in float32 too
+    model = pin.buildModelFromUrdf(path)
+    data = model.createData()
+    fid = model.getFrameId("tool")
+
+    def fk(qs):
+        out = []
+        for qi in np.asarray(qs).reshape(-1, 7):
+            pin.framesForwardKinematics(model, data, qi)
+            out.append(data.oMf[fid].homogeneous)
+        return np.asarray(out).reshape(*np.shape(qs)[:-1], 4, 4)
+
+    q = targets[0]  # within +-(170, 120, 170, 120, 170, 120, 175) deg, the same limits
+    T = fk(q)
+    psi = srs.srs_arm_angle(srs.srs_model(robot), jnp.asarray(q))
+    sol = jaxkin.analytic_ik(robot, jnp.asarray(T), arm_angle=psi)
+    valid = np.asarray(sol.valid)
+    err = pose_error(fk(sol.q), T[:, None])
+    assert float(np.max(np.where(valid, err, 0.0))) < TOL64
+    d = np.where(valid, np.max(angle_diff(sol.q, q[:, None]), axis=-1), np.inf)
+    assert float(np.max(np.min(d, axis=-1))) < TOL64

@@ -298,6 +298,11 @@ def srs_arm_angle(params, q: jax.Array) -> jax.Array:
         raise ValueError(f"srs_arm_angle: q: expected (..., 7) for 7 joints, got {q.shape}")
     if not jnp.issubdtype(q.dtype, jnp.floating):
         q = q.astype(jnp.result_type(float))
+    return _srs_arm_angle(params, q)
+
+
+@jax.jit
+def _srs_arm_angle(params: SRSParameters, q):
     dtype = q.dtype
     t = _theta(params, q, dtype)
     d_se, d_ew = _leaf(params.d_se, dtype), _leaf(params.d_ew, dtype)
@@ -415,7 +420,8 @@ def srs_model(robot, link: str | None = None) -> SRSModel:
     KUKA's URDFs). From the world axes at that pose come the canonical base frame (origin
     on axis 1 level with the root, z along the arm, y along axis 2), the lengths, the joint
     signs (axis . canonical axis = +-1) and the tool transform; the mapping is then checked
-    on 8 random configurations (host-side, float64, 1e-9). Cached per robot object and link.
+    on 8 random configurations (host-side, float64, to 1e-9 for float64 robots and 64 eps
+    for float32 ones). Cached per robot object and link.
 
     Args:
         robot: a `Robot` with concrete leaves and 7 revolute joints above `link`.
@@ -452,7 +458,9 @@ def _build(robot, link: str) -> SRSModel:
     w = np.stack([F[:3, :3] @ ax[j] for F, j in zip(frames, joints, strict=True)])
     w /= np.linalg.norm(w, axis=1, keepdims=True)
     pts = np.stack([F[:3, 3] for F in frames])
-    tol = 1e-9
+    # 1e-9 for float64 geometry; a float32 robot (a URDF loaded without x64) carries its
+    # rpy rotations to ~1e-7 only.
+    tol = max(1e-9, 64 * float(jnp.finfo(robot.T_parent_joint.dtype).eps))
     o, z = pts[0], w[0]
     for i in (2, 4, 6):
         dist = np.linalg.norm(np.cross(pts[i] - o, z))
@@ -466,7 +474,7 @@ def _build(robot, link: str) -> SRSModel:
         raise ValueError(f"{name}: the wrist centre is on the shoulder at the zero pose")
     z = (W - S) / np.linalg.norm(W - S)  # the arm points along +z at theta = 0
     y = w[1] - (w[1] @ z) * z
-    if np.linalg.norm(y) < 1 - 1e-9 or any(np.linalg.norm(np.cross(w[i], w[1])) > tol
+    if np.linalg.norm(y) < 1 - tol or any(np.linalg.norm(np.cross(w[i], w[1])) > tol
                                            for i in (3, 5)):  # fmt: skip
         raise ValueError(f"{name}: axes 2, 4, 6 must be parallel and perpendicular to axis 1")
     y /= np.linalg.norm(y)
@@ -498,7 +506,7 @@ def _build(robot, link: str) -> SRSModel:
         T, _, _ = _host_chain(robot, link, q + off)
         theta = q * sign - np.asarray(params.offsets)
         err = max(err, float(np.max(np.abs(base @ _srs_fk_np(params, theta) @ tool - T))))
-    if err > 1e-9:
+    if err > tol:
         raise ValueError(f"{name}: FK check of the SRS mapping failed (error {err:.2e})")
     return model
 
