@@ -8,6 +8,8 @@ configurations, numpy seed 0):
   frames of MR Example 4.5's model mapped onto the UR DH solver, joint limits applied;
 * ``puma560``: `analytic_ik(jaxkin.robots.puma560(), T)`: 8 solutions (OPW special case);
 * ``opw_kr6``: `opw_ik(KUKA_KR6_R700_SIXX, T)`: 8 solutions, no limits;
+* ``iiwa14``: `analytic_ik(jaxkin.robots.iiwa14(), T, arm_angle=0.0)`: the 7-DOF SRS closed
+  form, 8 solutions at one arm angle per target, joint limits applied;
 * peer ``py-opw-kinematics`` (Rust rs-opw-kinematics behind a Python wrapper, float64, on the
   same KR 6 R700 sixx parameters, checked to give the same FK): ``reach`` (all 8 branches,
   plus per-branch margins and Jacobian conditioning it always computes, all cores) and
@@ -49,7 +51,7 @@ def _targets(fk, n: int, lo, hi, dtype):
     import jax.numpy as jnp
     import numpy as np
 
-    q = np.random.default_rng(0).uniform(lo, hi, size=(n, 6))
+    q = np.random.default_rng(0).uniform(lo, hi, size=(n, np.size(lo) if np.ndim(lo) else 6))
     return jnp.asarray(np.asarray(fk(jnp.asarray(q))), dtype=dtype)
 
 
@@ -129,7 +131,8 @@ def _opw_robot(P):
 
 
 def run(quick: bool = False, batches=None, dtype: str = "float32") -> list[dict]:
-    """Benchmark rows (dicts with `COLUMNS`) for UR5, PUMA 560 and the KR 6 R700 sixx."""
+    """Benchmark rows (dicts with `COLUMNS`) for UR5, PUMA 560, the KR 6 R700 sixx and the
+    iiwa 14 (SRS, one arm angle)."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -144,7 +147,7 @@ def run(quick: bool = False, batches=None, dtype: str = "float32") -> list[dict]
     batches = batches or (QUICK_BATCHES if quick else FULL_BATCHES)
     repeats = 5 if quick else 20
     rows = []
-    ur5, puma = jaxkin.robots.ur5(), jaxkin.robots.puma560()
+    ur5, puma, iiwa = jaxkin.robots.ur5(), jaxkin.robots.puma560(), jaxkin.robots.iiwa14()
     opw = _opw_robot(A.KUKA_KR6_R700_SIXX)
     cases = [
         ("ur5", lambda T: A.analytic_ik(ur5, T),
@@ -153,6 +156,8 @@ def run(quick: bool = False, batches=None, dtype: str = "float32") -> list[dict]
          jax.jit(lambda q: jaxkin.link_pose(puma, q, "link6")), puma),
         ("opw_kr6", lambda T: A.opw_ik(A.KUKA_KR6_R700_SIXX, T),
          jax.jit(lambda q: jaxkin.link_pose(opw, q, "flange")), None),
+        ("iiwa14", lambda T: A.analytic_ik(iiwa, T, arm_angle=0.0),
+         jax.jit(lambda q: jaxkin.link_pose(iiwa, q, "iiwa_link_7")), iiwa),
     ]  # fmt: skip
     for name, solve, fk, robot in cases:
         if robot is not None:
