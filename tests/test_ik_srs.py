@@ -280,3 +280,43 @@ def test_urdf_layout_mount_and_tool(targets):
     assert float(np.max(np.where(valid, err, 0.0))) < TOL64
     d = np.where(valid, np.max(angle_diff(sol.q, q[:, None]), axis=-1), np.inf)
     assert float(np.max(np.min(d, axis=-1))) < TOL64
+
+
+def test_feasible_arm_angle_intervals_match_a_dense_sweep(targets):
+    """The analytic boundaries (Shimizu section IV) against a 721-point psi grid whose limits
+    are checked here in numpy, every boundary edge has a joint on a limit, and the
+    generating q's arm angle is feasible for its own slot."""
+    q, T = targets
+    n = 16
+    robot = _robot()
+    model = srs.srs_model(robot)
+    lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
+    iv = srs.srs_arm_angle_intervals(model, jnp.asarray(T[:n]))
+    edges, feasible = np.asarray(iv.edges), np.asarray(iv.feasible)
+    assert edges.shape == (n, 58) and feasible.shape == (n, 57, 8)
+    assert np.all(np.diff(edges, axis=-1) >= 0) and np.all(np.abs(edges[:, [0, -1]]) == np.pi)
+    grid = np.linspace(-np.pi, np.pi, 721)
+    psi = np.concatenate([np.broadcast_to(grid, (n, grid.size)), edges], -1)
+    sol = _ik(within_limits=False)(jnp.asarray(T[:n, None]), jnp.asarray(psi))
+    qs, reach = np.asarray(sol.q), np.asarray(sol.valid)
+    inside = reach & np.all((qs >= lo - 1e-9) & (qs <= hi + 1e-9), axis=-1)  # (n, P, 8)
+    g_inside, e_q = inside[:, : grid.size], qs[:, grid.size :]
+    idx = np.clip([np.searchsorted(e, grid, side="right") - 1 for e in edges], 0, 56)
+    pred = np.take_along_axis(feasible, idx[..., None].repeat(8, -1), axis=1)
+    near = np.min(np.abs(grid[None, :, None] - edges[:, None, :]), -1) < 1e-7
+    assert np.all((pred == g_inside) | near[..., None])
+    assert 0.05 < g_inside.mean() < 0.95  # the limits do cut the sweep
+    # An edge where a slot's feasibility changes has one of its joints on a limit.
+    change = feasible[:, :-1] != feasible[:, 1:]  # at edges 1 .. 56
+    gap = np.min(np.minimum(np.abs(e_q - lo), np.abs(e_q - hi)), -1)[:, 1:-1]  # (n, 56, 8)
+    assert change.any() and float(np.max(np.where(change, gap, 0.0))) < 1e-8
+    # The generating configuration's own slot is feasible at its arm angle.
+    psi0 = np.asarray(_psi()(jnp.asarray(q)))
+    sol0 = _ik()(jnp.asarray(T), jnp.asarray(psi0))
+    k0 = np.argmin(np.max(angle_diff(sol0.q, q[:, None]), -1), -1)[:n]
+    i0 = np.clip(
+        [np.searchsorted(e, p, side="right") - 1 for e, p in zip(edges, psi0[:n], strict=True)],
+        0,
+        56,
+    )
+    assert np.all(feasible[np.arange(n), i0, k0])

@@ -26,7 +26,8 @@ solver                        sols   structure
 `ur_ik` (`URParameters`)      8      three parallel axes, non-spherical wrist (UR family)
 `spherical_wrist`             2      the ZYZ wrist of frames 3 -> 6, reused by the others
 `srs_ik` (`SRSParameters`)    8      7-DOF SRS arm at an arm angle psi (Shimizu et al. 2008);
-                                     `srs_arm_angle` gives psi of a q, `srs_model` the mapping
+                                     `srs_arm_angle` gives psi of a q, `srs_model` the mapping,
+                                     `srs_arm_angle_intervals` the psi within joint limits
 `analytic_ik(robot, ...)`     -      the bundled ur5 / puma560 / stanford_arm (or any robot
                                      with one of these structures): frames, offsets and signs
                                      mapped from the model itself and checked by FK; iiwa14
@@ -77,9 +78,11 @@ from jaxkin.ik.closed_form.solvers import spherical_wrist as spherical_wrist
 from jaxkin.ik.closed_form.solvers import stanford_ik as stanford_ik
 from jaxkin.ik.closed_form.solvers import ur_ik as ur_ik
 from jaxkin.ik.closed_form.srs import SRS_BRANCHES as SRS_BRANCHES
+from jaxkin.ik.closed_form.srs import ArmAngleIntervals as ArmAngleIntervals
 from jaxkin.ik.closed_form.srs import SRSModel as SRSModel
 from jaxkin.ik.closed_form.srs import SRSParameters as SRSParameters
 from jaxkin.ik.closed_form.srs import srs_arm_angle as srs_arm_angle
+from jaxkin.ik.closed_form.srs import srs_arm_angle_intervals as srs_arm_angle_intervals
 from jaxkin.ik.closed_form.srs import srs_ik as srs_ik
 from jaxkin.ik.closed_form.srs import srs_model as srs_model
 
@@ -93,6 +96,7 @@ __all__ = [
     "UR_BRANCHES",
     "UR5_PARAMETERS",
     "AnalyticIKSolutions",
+    "ArmAngleIntervals",
     "AnalyticModel",
     "OPWParameters",
     "PumaParameters",
@@ -106,6 +110,7 @@ __all__ = [
     "puma_ik",
     "spherical_wrist",
     "srs_arm_angle",
+    "srs_arm_angle_intervals",
     "srs_ik",
     "srs_model",
     "stanford_ik",

@@ -54,14 +54,16 @@ from jaxkin.ik.closed_form.solvers import (
     spherical_wrist,
 )
 from jaxkin.lie import host
-from jaxkin.lie._numerics import atan2, safe_sqrt, wrap_angle
+from jaxkin.lie._numerics import PI, atan2, safe_sqrt, wrap_angle
 
 __all__ = [
     "SRS_BRANCHES",
+    "ArmAngleIntervals",
     "SRSModel",
     "SRSParameters",
     "srs_analytic_ik",
     "srs_arm_angle",
+    "srs_arm_angle_intervals",
     "srs_ik",
     "srs_model",
 ]
@@ -228,6 +230,37 @@ def _srs_ik(params: SRSParameters, target, psi, limits) -> AnalyticIKSolutions:
     """The body of `srs_ik`, compiled once per shape and dtype (so an eager call is one
     compilation, not one per operation); limits None or (lower, upper)."""
     dtype = target.dtype
+    t4, (A_s, B_s, C_s), (A_w, B_w, C_w), ok = _srs_coefficients(params, target)
+    sp, cp = jnp.sin(psi)[..., None, None, None], jnp.cos(psi)[..., None, None, None]
+    R03 = A_s * sp + B_s * cp + C_s  # (*batch, 2, 3, 3)
+    R47 = A_w * sp + B_w * cp + C_w
+    eye = jnp.eye(3, dtype=dtype)
+    shoulder = spherical_wrist(eye, R03)  # (*batch, elbow 2, shoulder 2, 3)
+    wrist = spherical_wrist(eye, R47)  # (*batch, elbow 2, wrist 2, 3)
+    batch = shoulder.shape[:-3]
+    full = (*batch, 2, 2, 2)  # (elbow, shoulder, wrist)
+    sh = jnp.broadcast_to(shoulder[..., :, :, None, :], (*full, 3))
+    wr = jnp.broadcast_to(wrist[..., :, None, :, :], (*full, 3))
+    el = jnp.broadcast_to(t4[..., :, None, None, None], (*full, 1))
+    theta = jnp.concatenate([sh, el, wr], -1)
+    theta = jnp.swapaxes(theta, -4, -3).reshape(*batch, 8, 7)  # slot = 4 s + 2 e + w
+    off = jnp.asarray(params.offsets, dtype)
+    sgn = jnp.asarray(params.sign_corrections, dtype)
+    q = wrap_angle((theta + off) * sgn)
+    valid = jnp.broadcast_to(ok[..., None], (*batch, 8))
+    if limits is not None:
+        q, valid = apply_limits(q, valid, *limits, (True,) * 7)
+    return AnalyticIKSolutions(q, valid)
+
+
+def _srs_coefficients(params: SRSParameters, target):
+    """What depends on the target alone, per elbow branch (a trailing axis of 2).
+
+    Returns theta4 (..., 2), the shoulder and wrist coefficient matrices (A, B, C), each
+    (..., 2, 3, 3), with R_0_3(psi) = A_s sin psi + B_s cos psi + C_s and likewise R_4_7, and
+    the reachability mask (...).
+    """
+    dtype = target.dtype
     eps = _eps(dtype)
     d_bs, d_se, d_ew, d_wf = (_leaf(v, dtype) for v in params[:4])
     R7 = target[..., :3, :3]
@@ -252,26 +285,7 @@ def _srs_ik(params: SRSParameters, target, psi, limits) -> AnalyticIKSolutions:
     R7e = R7[..., None, :, :]
     # R_4_7 = R_3_4^T R_0_3^T R_0_7, linear in (sin psi, cos psi) like R_0_3.
     A_w, B_w, C_w = (_mtm(R34, _mtm(M, R7e)) for M in (A_s, B_s, C_s))
-    sp, cp = jnp.sin(psi)[..., None, None, None], jnp.cos(psi)[..., None, None, None]
-    R03 = A_s * sp + B_s * cp + C_s  # (*batch, 2, 3, 3)
-    R47 = A_w * sp + B_w * cp + C_w
-    eye = jnp.eye(3, dtype=dtype)
-    shoulder = spherical_wrist(eye, R03)  # (*batch, elbow 2, shoulder 2, 3)
-    wrist = spherical_wrist(eye, R47)  # (*batch, elbow 2, wrist 2, 3)
-    batch = shoulder.shape[:-3]
-    full = (*batch, 2, 2, 2)  # (elbow, shoulder, wrist)
-    sh = jnp.broadcast_to(shoulder[..., :, :, None, :], (*full, 3))
-    wr = jnp.broadcast_to(wrist[..., :, None, :, :], (*full, 3))
-    el = jnp.broadcast_to(t4[..., :, None, None, None], (*full, 1))
-    theta = jnp.concatenate([sh, el, wr], -1)
-    theta = jnp.swapaxes(theta, -4, -3).reshape(*batch, 8, 7)  # slot = 4 s + 2 e + w
-    off = jnp.asarray(params.offsets, dtype)
-    sgn = jnp.asarray(params.sign_corrections, dtype)
-    q = wrap_angle((theta + off) * sgn)
-    valid = jnp.broadcast_to(ok[..., None], (*batch, 8))
-    if limits is not None:
-        q, valid = apply_limits(q, valid, *limits, (True,) * 7)
-    return AnalyticIKSolutions(q, valid)
+    return t4, (A_s, B_s, C_s), (A_w, B_w, C_w), ok
 
 
 def srs_arm_angle(params, q: jax.Array) -> jax.Array:
@@ -322,6 +336,130 @@ def _srs_arm_angle(params: SRSParameters, q):
     sin_psi = 0.5 * jnp.sum(u * w, -1)
     cos_psi = 0.5 * (Rp[..., 0, 0] + Rp[..., 1, 1] + Rp[..., 2, 2] - 1.0)
     return atan2(sin_psi, cos_psi)
+
+
+# ---- feasible arm angles under joint limits (Shimizu et al. 2008, section IV) -----------------
+
+
+class ArmAngleIntervals(NamedTuple):
+    """The arm angles at which each solution slot respects the joint limits.
+
+    Sub-interval i is [edges[..., i], edges[..., i + 1]]; ``feasible[..., i, k]`` says whether
+    slot k (`SRS_BRANCHES`) is valid (reachable and within limits) on all of it. Edges that
+    are not boundaries of anything leave empty or redundant sub-intervals; adjacent feasible
+    sub-intervals join into one interval.
+
+    Attributes:
+        edges: (..., N + 1) sorted arm angles from -pi to pi (N = 57).
+        feasible: (..., N, 8) bool.
+    """
+
+    edges: jax.Array
+    feasible: jax.Array
+
+
+# (matrix, numerator entry, denominator entry, denominator sign) of the "tan type" joints
+# theta = atan2(num, den) of the shoulder (0) and wrist (1) ZYZ angles, and the entry of the
+# "cos type" joints cos theta = entry.
+_TAN_JOINTS = ((0, 0, (1, 2), (0, 2), 1.0), (2, 0, (2, 1), (2, 0), -1.0),
+               (4, 1, (1, 2), (0, 2), 1.0), (6, 1, (2, 1), (2, 0), -1.0))  # fmt: skip
+_COS_JOINTS = ((1, 0, (2, 2)), (5, 1, (2, 2)))
+
+
+def _sincos_roots(a, b, c, tiny: float):
+    """Both psi in (-pi, pi] with a sin psi + b cos psi + c = 0, and whether they exist."""
+    r2 = a * a + b * b
+    exists = (c * c <= r2) & (r2 > tiny)
+    r = jnp.sqrt(jnp.where(r2 > tiny, r2, jnp.ones_like(r2)))
+    delta = atan2(a, b)  # a = r sin delta, b = r cos delta: r cos(psi - delta) = -c
+    cosv = jnp.clip(-c / r, -1.0, 1.0)
+    d = atan2(safe_sqrt(1.0 - cosv * cosv), cosv)
+    return exists, wrap_angle(delta + d), wrap_angle(delta - d)
+
+
+def srs_arm_angle_intervals(params, target: jax.Array, lower=None, upper=None):
+    """The feasible arm angles of each solution slot under joint limits, for each target.
+
+    Shimizu et al. (2008, section IV): along psi every joint is of one of two kinds, theta =
+    atan2(a_n sin psi + b_n cos psi + c_n, a_d sin psi + b_d cos psi + c_d) (joints 1, 3, 5,
+    7) or cos theta = a sin psi + b cos psi + c (joints 2, 6), with a, b, c entries of the
+    A, B, C matrices of `srs_ik`; theta4 does not depend on psi. A joint reaches its limit
+    phi where tan phi (den) = (num), respectively cos phi = a sin psi + b cos psi + c: each
+    an equation alpha sin psi + beta cos psi + gamma = 0 with up to two roots, solved here
+    in closed form for every joint, limit and elbow branch. With the stationary points of the
+    cos-type joints (where theta2 or theta6 can touch 0 and the ZYZ split jumps) they cut
+    [-pi, pi] into sub-intervals on which no slot's validity changes; each sub-interval is
+    then classified by `srs_ik` at its midpoint.
+
+    Args:
+        params: `SRSParameters` (target in the canonical base frame), or an `SRSModel` (target
+            in the robot's root frame; its limits are the default).
+        target: (..., 4, 4) flange (or link) poses.
+        lower, upper: (7,) joint limits in the q convention (required with `SRSParameters`;
+            infinite entries put no bound).
+    Returns:
+        `ArmAngleIntervals` with edges (..., 58) and feasible (..., 57, 8).
+    Raises:
+        ValueError: on a bad target, or missing limits.
+    """
+    target = check_target(target, "srs_arm_angle_intervals")
+    dtype = target.dtype
+    if isinstance(params, SRSModel):
+        model = params
+        lower = model.lower if lower is None else lower
+        upper = model.upper if upper is None else upper
+        if not np.array_equal(model.base, np.eye(4)):
+            target = jnp.asarray(host.inverse(model.base), dtype) @ target
+        if not np.array_equal(model.tool, np.eye(4)):
+            target = target @ jnp.asarray(host.inverse(model.tool), dtype)
+        params = model.params
+    if lower is None or upper is None:
+        raise ValueError("srs_arm_angle_intervals: lower and upper joint limits are required")
+    lo, hi = (jnp.asarray(np.broadcast_to(np.asarray(v, np.float64), (7,)), dtype)
+              for v in (lower, upper))  # fmt: skip
+    return _intervals(params, target, lo, hi)
+
+
+@jax.jit
+def _intervals(params: SRSParameters, target, lower, upper) -> ArmAngleIntervals:
+    dtype = target.dtype
+    tiny = _eps(dtype) ** 2
+    _, shoulder, wrist, _ = _srs_coefficients(params, target)
+    sgn = jnp.asarray(params.sign_corrections, dtype)
+    off = jnp.asarray(params.offsets, dtype)
+    lim = jnp.stack([lower, upper])  # (2, 7)
+    finite = jnp.isfinite(lim)
+    phi = jnp.where(finite, lim, 0.0) * sgn - off  # the limits as geometric angles
+    mats = (shoulder, wrist)
+    minus_pi = jnp.asarray(-PI, dtype)
+    cuts = []
+
+    def entry(m, ij):  # (a, b, c) of one entry, (..., elbow 2, 1) against limits (2,)
+        return tuple(M[..., ij[0], ij[1]][..., None] for M in mats[m])
+
+    def add(ok, r1, r2):
+        cuts.extend([jnp.where(ok, r1, minus_pi), jnp.where(ok, r2, minus_pi)])
+
+    for j, m, num, den, ds in _TAN_JOINTS:
+        sp, cp = jnp.sin(phi[:, j]), jnp.cos(phi[:, j])
+        (an, bn, cn), (ad, bd, cd) = entry(m, num), entry(m, den)
+        ex, r1, r2 = _sincos_roots(sp * ds * ad - cp * an, sp * ds * bd - cp * bn,
+                                   sp * ds * cd - cp * cn, tiny)  # fmt: skip
+        add(ex & finite[:, j], r1, r2)
+    for j, m, ij in _COS_JOINTS:
+        a, b, c = entry(m, ij)
+        ex, r1, r2 = _sincos_roots(a, b, c - jnp.cos(phi[:, j]), tiny)
+        add(ex & finite[:, j], r1, r2)
+        delta = atan2(a[..., 0], b[..., 0])  # stationary points of a sin + b cos
+        cuts.extend([delta, wrap_angle(delta + PI)])
+    batch = target.shape[:-2]
+    flat = [jnp.broadcast_to(c, (*batch, *c.shape[len(batch):])).reshape(*batch, -1)
+            for c in cuts]  # fmt: skip
+    ends = jnp.full((*batch, 1), PI, dtype)
+    edges = jnp.sort(jnp.concatenate([-ends, *flat, ends], -1), axis=-1)
+    mids = 0.5 * (edges[..., :-1] + edges[..., 1:])
+    sol = _srs_ik(params, target[..., None, :, :], mids, (lower, upper))
+    return ArmAngleIntervals(edges, sol.valid)
 
 
 # ---- reading the parameters from a Robot -----------------------------------------------------
@@ -531,8 +669,9 @@ def srs_analytic_ik(
     target = check_target(target, "analytic_ik")
     if arm_angle is None:
         raise ValueError(
-            f"analytic_ik: robot {robot.name!r} has 7 joints: pass arm_angle= (the SRS "
-            "closed form has one free parameter, see jaxkin.analytic.srs_arm_angle)"
+            f"analytic_ik: robot {robot.name!r} has 7 joints and the 6-DOF closed-form solvers "
+            "need 6; for a 7-DOF SRS arm (KUKA iiwa) pass arm_angle= (see "
+            "jaxkin.analytic.srs_arm_angle)"
         )
     model = srs_model(robot, link)
     dtype = target.dtype
