@@ -29,10 +29,11 @@ K = 6  # arm angles per target in the sweep
 LINK = "iiwa_link_7"
 FIXTURES = Path(__file__).parent / "fixtures"
 TOL64 = 1e-9
-# float32: q comes from atan2 of entries formed in single precision; solutions reproduce the
-# target to ~1e-5 (positions up to ~1.3 m, rotations O(1)), checked at 2e-4 (also near the
-# singular splits, where the ill-conditioned joints still give the right pose).
-TOL32 = 2e-4
+# float32: every valid solution reproduces its target to 1e-5 (max-abs entry, positions up to
+# ~1.3 m; 8e-7 seen over 1,024 random targets). The joint values themselves are only as well
+# conditioned as the pose allows: near theta2 = 0 or theta6 = 0 only theta1 + theta3 (or
+# theta5 + theta7) is sharp, so q is compared to 1e-3 there.
+TOL32 = 1e-5
 
 
 @functools.cache

@@ -8,8 +8,9 @@ old path `jaxkin.ik.analytic` re-exports these names for one release (deprecated
 
 Each solver maps targets T_base_tool (..., 4, 4) to all its closed-form solutions at once:
 
-* `q`: (..., n_solutions, 6) joint values, revolute angles wrapped to (-pi, pi] (then moved
-  by +-2 pi into the joint limits where only that representative satisfies them);
+* `q`: (..., n_solutions, 6) joint values ((..., 8, 7) for `srs_ik`, per arm angle), revolute
+  angles wrapped to (-pi, pi] (then moved by +-2 pi into the joint limits where only that
+  representative satisfies them);
 * `valid`: (..., n_solutions) bool: the branch exists (the target is reachable on it) and,
   when limits are given, lies within them.
 

@@ -32,6 +32,12 @@ Singular cases (finite values, finite gradients):
   `spherical_wrist` split (theta1 = 0, theta3 takes the rotation; likewise theta5 = 0);
 * W = S (only for d_se = d_ew folded flat): u = z.
 
+Joint limits: `srs_ik` marks the solutions outside them invalid at the given psi;
+`srs_arm_angle_intervals` gives, per target and slot, the arm angles where they hold
+(Shimizu's section IV boundaries). `srs_model` reads the parameters, base and tool frames and
+joint signs from a `Robot` (`jaxkin.robots.iiwa14()`, or a URDF of the same arm), and
+`jaxkin.analytic_ik(robot, target, arm_angle=psi)` solves in the robot's q.
+
 References:
     M. Shimizu, H. Kakuya, W.-K. Yoon, K. Kitagaki, K. Kosuge, "Analytical inverse
     kinematic computation for 7-DOF redundant manipulators with joint limits and its
