@@ -436,7 +436,7 @@ def analytic_ik(
         ValueError: bad target shape, or no solver fits the robot.
     """
     target = check_target(target, "analytic_ik")
-    if arm_angle is not None or robot.num_joints == 7:  # SRS 7-DOF arms: jaxkin...srs
+    if arm_angle is not None or robot.num_joints == 7:  # 7-DOF SRS arms (closed_form/srs.py)
         return srs_analytic_ik(robot, target, arm_angle, link, within_limits=within_limits)
     model = analytic_model(robot, link)
     R, p = split_pose(target)
