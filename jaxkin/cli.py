@@ -813,7 +813,8 @@ def _parser() -> argparse.ArgumentParser:
                         "(default: the pose at the middle of the joint ranges)")
     p.add_argument("--link", default=None, help="link (default: the robot's end effector)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the restarts")
-    p.add_argument("--restarts", type=int, default=8, help="random restarts in the batch")
+    p.add_argument("--restarts", type=int, default=8,
+                   help="seeds per target, tried in order until one converges")
     p.add_argument("--pos-tol", type=float, default=1e-6, help="position tolerance, metres")
     p.add_argument("--rot-tol", type=float, default=1e-5, help="rotation tolerance, radians")
 

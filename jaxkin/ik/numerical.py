@@ -44,8 +44,9 @@ from jaxkin.model.robot import Robot
 
 # Damping schedule of Levenberg-Marquardt: initial value, factor on success / on failure.
 LAM0, LAM_DOWN, LAM_UP, LAM_COST = 1e-2, 0.3, 4.0, 2.0
-# Batches up to this size give every element its own slot (see `default_slots`).
-MIN_SLOTS = 256
+# Batches up to this many targets give each a slot; no queue has fewer than SMALL_SLOTS
+# (see `default_slots`).
+MIN_SLOTS, SMALL_SLOTS = 256, 32
 # Largest null-space step per iteration (rad): keeps the primary task's drift second order.
 NULLSPACE_MAX_STEP = 0.05
 
@@ -58,7 +59,9 @@ class _Eval(NamedTuple):
 
 class _State(NamedTuple):
     it: jax.Array        # loop iterations so far
-    next: jax.Array      # the next element of the queue to take a slot
+    pending: jax.Array   # (N,) elements not yet given a slot
+    failed: jax.Array    # (N,) elements finished without converging
+    solved: jax.Array    # (N,) elements finished converged
     elem: jax.Array      # (C,) the element each slot works on (N: empty)
     fresh: jax.Array     # (C,) the slot's seed is not evaluated yet
     target: jax.Array    # (C, L, 4, 4) the slots' targets
@@ -80,21 +83,27 @@ class _State(NamedTuple):
     out: tuple           # (q (N, n), iterations (N,), r (N, L, 6), J (N, L, 6, n)) written back
 
 
-def default_slots(N: int) -> int:
-    """Slots of one queue of N elements: all of them up to MIN_SLOTS, else a quarter.
+def default_slots(N: int, group: int = 1) -> int:
+    """Slots of one queue of N elements in groups of `group` alternative seeds per target:
+    one per group up to MIN_SLOTS groups, else a quarter of the groups; at least
+    SMALL_SLOTS (small batches: extra slots cost next to nothing there, and run a target's
+    seeds side by side) and never more than N.
 
-    Fewer slots than elements cost a longer loop (the slots' queues of elements run one
-    after the other) but less work per iteration; a quarter of the batch balanced the two on
-    the 7-DOF arms of the benchmark, where most targets converge in 5-30 iterations and a
-    few take the whole budget.
+    Fewer slots than elements cost a longer loop (each slot works through its share of the
+    queue) but less work per iteration; a quarter balanced the two on the 7-DOF arms of the
+    benchmark, where most targets converge in 5-30 iterations and a few take the whole
+    budget.
     """
-    return N if N <= MIN_SLOTS else max(MIN_SLOTS, N // 4)
+    G = max(1, N // group)
+    C = G if G <= MIN_SLOTS else max(MIN_SLOTS, G // 4)
+    return min(N, max(C, SMALL_SLOTS))
 
 
-def queues(N: int) -> int:
-    """Independent queues for a batch of N: one per device when N splits evenly over them."""
+def queues(N: int, group: int = 1) -> int:
+    """Independent queues for a batch of N: one per device when the batch splits evenly over
+    them in whole groups."""
     D = jax.device_count()
-    return D if D > 1 and N % D == 0 else 1
+    return D if D > 1 and N % D == 0 and (N // D) % group == 0 else 1
 
 
 def _cost(r, w):
@@ -137,6 +146,9 @@ def newton_loop(
     mask: tuple[bool, ...] | None = None,
     reseed: bool | jax.Array = True,
     slots: int | None = None,
+    group: int = 1,
+    sequential: bool = False,
+    skip: jax.Array | None = None,
 ):
     """Run LM or NR on a flattened batch: target (N, L, 4, 4), q_init (N, n).
 
@@ -146,6 +158,13 @@ def newton_loop(
     `attempt_iters` and `reseed` (False: an element never leaves its seed's basin, as a path
     step needs) may be traced, so one compiled loop serves both. `slots` (default
     `default_slots`) sets the slots of each queue; slots = N runs every element side by side.
+    Elements come in consecutive groups of `group` alternative seeds of one target; with
+    `sequential`, the seeds of a group are tried in order: seed k + 1 is due once seed k
+    has finished without converging, later seeds start early only on slots nothing due can
+    use, and seeds after a converged one stop or never start (they come back with their
+    initial q and a residual of 1e3). The group's answer is then its first converged seed,
+    whatever the schedule, which is what the caller should pick. Elements marked in `skip`
+    (N,) never start (the later seeds of a target known to be out of reach).
 
     Returns q (N, n), iterations (N,) int32, the residual (N, L, 6) at q and the method's
     Jacobian there (N, L, 6, n): of the residual for LM, the body Jacobian for NR.
@@ -195,31 +214,91 @@ def newton_loop(
             return dq, jnp.where(state.conv, jnp.max(jnp.abs(dq_ns), axis=-1), jnp.inf)
         return dq, None
 
-    def queue(target, q_init, candidates, offset):
+    def queue(target, q_init, candidates, skip, offset):
         """One queue of elements (N, ...) through C slots; element i is number offset + i."""
         N = target.shape[0]
         # A slot's first iteration only evaluates its seed (the step from the previous element's
         # state is discarded), so the FK + Jacobian program is traced once, inside the loop body.
-        C = default_slots(N) if slots is None else max(1, min(int(slots), N))
+        C = default_slots(N, group) if slots is None else max(1, min(int(slots), N))
         ev0 = jax.eval_shape(evaluate, q_init[:C], target[:C])
         ev0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), ev0)
         inf = jnp.full((C,), jnp.inf, dtype)
         zeros_i = jnp.zeros((C,), jnp.int32)
-        out0 = (q_init, jnp.zeros((N,), jnp.int32), jnp.zeros((N, *ev0.r.shape[1:]), dtype),
+        big = jnp.asarray(1e3, dtype)  # residual of elements never run: finite, never a success
+        out0 = (q_init, jnp.zeros((N,), jnp.int32), jnp.full((N, *ev0.r.shape[1:]), big),
                 jnp.zeros((N, *ev0.J.shape[1:]), dtype))
+        empty = jnp.full((C,), N, jnp.int32)
         state = _State(
-            it=jnp.zeros((), jnp.int32), next=jnp.asarray(C, jnp.int32),
-            elem=jnp.arange(C, dtype=jnp.int32), fresh=jnp.ones((C,), bool), target=target[:C],
-            cand=None if candidates is None else candidates[:C], q=q_init[:C], ev=ev0, cost=inf,
-            lam=jnp.full((C,), LAM0, dtype), done=jnp.zeros((C,), bool),
-            conv=jnp.zeros((C,), bool), attempt=zeros_i, reseeds=zeros_i, age=zeros_i,
-            iters=zeros_i, best_q=q_init[:C], best_cost=inf, best_r=ev0.r, best_J=ev0.J, out=out0)
-        # Every element takes at most max_iters iterations of one slot, so this bound is never
-        # what stops the loop; it only makes the trip count finite by construction.
-        cap = -(-N // C) * max_iters
+            it=jnp.zeros((), jnp.int32),
+            pending=jnp.ones((N,), bool) if skip is None else ~skip,
+            failed=jnp.zeros((N,), bool), solved=jnp.zeros((N,), bool), elem=empty,
+            fresh=jnp.zeros((C,), bool),
+            target=target[:C], cand=None if candidates is None else candidates[:C],
+            q=q_init[:C], ev=ev0, cost=inf, lam=jnp.full((C,), LAM0, dtype),
+            done=jnp.ones((C,), bool), conv=jnp.zeros((C,), bool), attempt=zeros_i,
+            reseeds=zeros_i, age=zeros_i, iters=zeros_i, best_q=q_init[:C], best_cost=inf,
+            best_r=ev0.r, best_J=ev0.J, out=out0)
+        first_of_group = jnp.arange(N) % group == 0
+        # Every element takes at most max_iters iterations of one slot and waits at most for
+        # the group before it, so this bound is never what stops the loop; it only makes the
+        # trip count finite by construction.
+        cap = (-(-N // C) + group) * max_iters
 
         def cond(s: _State):
             return (s.it < cap) & jnp.any(s.elem < N)
+
+        def hand_out(s: _State) -> _State:
+            """Finished elements write their best back; free slots take the next ready
+            elements (in index order) and start fresh on their seeds."""
+            live = s.elem < N
+            back = jnp.where(live & s.done, s.elem, N)  # N: dropped
+            out = tuple(o.at[back].set(v, mode="drop") for o, v in
+                        zip(s.out, (s.best_q, s.iters, s.best_r, s.best_J), strict=True))
+            failed = s.failed.at[jnp.where(live & s.done & ~s.conv, s.elem, N)].set(
+                True, mode="drop")
+            solved = s.solved.at[jnp.where(live & s.done & s.conv, s.elem, N)].set(
+                True, mode="drop")
+            free = s.done | ~live
+            rank = jnp.cumsum(free.astype(jnp.int32))    # (C,) 1-based rank among free slots
+            if sequential:
+                # Seed k + 1 of a group is due once seed k failed; seeds after a converged one
+                # are never needed. Slots that no due seed can use start later seeds early
+                # (in index order), which changes only when, not what, is computed: the
+                # answer is the first converged seed, or the best of all when none converges.
+                g = solved.reshape(-1, group).astype(jnp.int32)
+                after = ((jnp.cumsum(g, axis=1) - g) > 0).reshape(N)  # a seed before converged
+                due = s.pending & ~after & (first_of_group | jnp.roll(failed, 1))
+                early = s.pending & ~after & ~due
+                n_due = jnp.cumsum(due.astype(jnp.int32))
+                n_early = jnp.cumsum(early.astype(jnp.int32))
+                rank2 = rank - n_due[-1]
+                new = jnp.where(rank <= n_due[-1],
+                                jnp.searchsorted(n_due, rank, side="left"),
+                                jnp.searchsorted(n_early, rank2, side="left"))
+                take = free & (rank <= n_due[-1] + n_early[-1])
+            else:
+                count = jnp.cumsum(s.pending.astype(jnp.int32))
+                new = jnp.searchsorted(count, rank, side="left")
+                take = free & (rank <= count[-1])
+            new = jnp.minimum(new, N - 1).astype(jnp.int32)
+            pending = s.pending.at[jnp.where(take, new, N)].set(False, mode="drop")
+
+            def refill(fresh_value, kept):
+                m = take.reshape((C,) + (1,) * (kept.ndim - 1))
+                return jnp.where(m, fresh_value, kept)
+
+            q_in = q_init[new]
+            zero = jnp.zeros((C,), jnp.int32)
+            return s._replace(
+                pending=pending, failed=failed, solved=solved,
+                elem=jnp.where(take, new, jnp.where(free, N, s.elem)).astype(jnp.int32),
+                fresh=take, target=refill(target[new], s.target),
+                cand=None if s.cand is None else refill(candidates[new], s.cand),
+                q=refill(q_in, s.q), cost=refill(jnp.inf, s.cost), lam=refill(LAM0, s.lam),
+                done=jnp.where(take, False, free), conv=refill(False, s.conv),
+                attempt=refill(zero, s.attempt), reseeds=refill(zero, s.reseeds),
+                age=refill(zero, s.age), iters=refill(zero, s.iters),
+                best_q=refill(q_in, s.best_q), best_cost=refill(jnp.inf, s.best_cost), out=out)
 
         def uniform_reseeds(elem, reseeds):
             """(C, n) uniform samples, drawn per element and re-seed count (not per slot or
@@ -229,7 +308,7 @@ def newton_loop(
                 return P.sample(sub, (), lo, hi, dtype)
             return jax.vmap(one)(elem, reseeds)
 
-        def body(s: _State):
+        def work(s: _State) -> _State:
             reseed = (reseed_on & ~s.done & ~s.conv & ~s.fresh
                       & ((s.attempt >= attempt_iters) | (s.lam >= lam_max)))
             dq, ns_step = step(s)
@@ -285,44 +364,30 @@ def newton_loop(
             age = s.age + 1
             done = done | (age >= max_iters)
 
-            # Finished elements write their best back and give their slot to the next element of
-            # the queue: converged elements stop costing, and the loop ends with the last one.
-            live = s.elem < N
-            back = jnp.where(live & done, s.elem, N)  # N: dropped
-            out = tuple(o.at[back].set(v, mode="drop")
-                        for o, v in zip(s.out, (best_q, iters, best_r, best_J), strict=True))
-            free = done | ~live
-            new = s.next + jnp.cumsum(free.astype(jnp.int32)) - 1
-            take = free & (new < N)
-            src = jnp.minimum(new, N - 1)
+            return s._replace(
+                it=s.it + 1, q=q, ev=ev, cost=cost_now, lam=lam, done=done, conv=conv_now,
+                attempt=attempt, reseeds=reseeds, age=age, iters=iters, best_q=best_q,
+                best_cost=best_cost, best_r=best_r, best_J=best_J)
 
-            def refill(fresh_value, kept):
-                m = take.reshape((C,) + (1,) * (kept.ndim - 1))
-                return jnp.where(m, fresh_value, kept)
+        def body(s: _State):
+            s = work(s)
+            if sequential and group > 1:  # seeds after a converged one stop: not needed
+                g = s.solved.reshape(-1, group).astype(jnp.int32)
+                after = ((jnp.cumsum(g, axis=1) - g) > 0).reshape(N)
+                live = s.elem < N
+                s = s._replace(done=s.done | (live & after[jnp.minimum(s.elem, N - 1)]))
+            return hand_out(s)
 
-            elem = jnp.where(take, new, jnp.where(free, N, s.elem)).astype(jnp.int32)
-            q_in = q_init[src]
-            zero = jnp.zeros((C,), jnp.int32)
-            return _State(
-                it=s.it + 1, next=jnp.minimum(s.next + jnp.sum(take, dtype=jnp.int32), N),
-                elem=elem, fresh=take, target=refill(target[src], s.target),
-                cand=None if s.cand is None else refill(candidates[src], s.cand),
-                q=refill(q_in, q), ev=ev, cost=refill(jnp.inf, cost_now), lam=refill(LAM0, lam),
-                done=jnp.where(take, False, done | ~live), conv=refill(False, conv_now),
-                attempt=refill(zero, attempt), reseeds=refill(zero, reseeds),
-                age=refill(zero, age), iters=refill(zero, iters), best_q=refill(q_in, best_q),
-                best_cost=refill(jnp.inf, best_cost), best_r=best_r, best_J=best_J, out=out)
+        return jax.lax.while_loop(cond, body, hand_out(state)).out
 
-        return jax.lax.while_loop(cond, body, state).out
-
-    D = queues(N)
+    D = queues(N, group)
     if D == 1:
-        return queue(target, q_init, candidates, 0)
+        return queue(target, q_init, candidates, skip, 0)
     # One queue per device: slots only ever take elements of their own part of the batch, so
     # a batch sharded over devices is never gathered across them.
     def split(x):
         return None if x is None else x.reshape(D, N // D, *x.shape[1:])
 
-    outs = jax.vmap(queue)(split(target), split(q_init), split(candidates),
+    outs = jax.vmap(queue)(split(target), split(q_init), split(candidates), split(skip),
                            jnp.arange(D, dtype=jnp.int32) * (N // D))
     return tuple(o.reshape(N, *o.shape[2:]) for o in outs)

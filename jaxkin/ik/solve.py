@@ -2,12 +2,14 @@
 
     result = jaxkin.solve_ik(robot, T_world_target, "ee", key=jax.random.PRNGKey(0))
 
-Targets have any leading batch axes. Each target gets `restarts` seeds solved side by side in
-the same batch (the first is `q0` when given, the rest uniform within the limits); the best
-seed is kept (a converged one first, then the lowest cost; with a `nullspace` objective, the
-converged seed with the lowest secondary cost). See `jaxkin.ik.numerical` for how
-the batch runs as a queue through one loop (converged elements hand their slot to the next,
-so they stop costing) and how stalled ones re-seed.
+Targets have any leading batch axes. Each target gets up to `restarts` seeds (the first is
+`q0` when given, the others the samples of the seed pool nearest its pose), tried in order in
+one batch loop: a seed is due when the one before it failed (slots that nothing due can use
+start later seeds early), and the first seed that converges is the answer, so the seeds a
+target does not need cost nothing. When none converges the lowest cost is kept; with a
+`nullspace` objective every seed runs and the converged one with the lowest secondary cost
+is kept. See `jaxkin.ik.numerical` for how the batch runs as a queue through one loop
+(finished elements hand their slot to the next) and how stalled ones re-seed.
 
 `active=` solves for a subset of the joints and holds the others exactly at `q0`. Every
 result says why it succeeded or failed (`IKResult.status`: converged, converged at a
@@ -136,7 +138,8 @@ def _nearest_seeds(qs, f_pool, target, weights, restarts):
     return seeds, spares
 
 
-def _loop(robot, tgt, links, q_init, weights, key, candidates, o, attempt=None, reseed=True):
+def _loop(robot, tgt, links, q_init, weights, key, candidates, o, attempt=None, reseed=True,
+          group=1, skip=None):
     """One batched solve of the flattened (N, ...) problem by o["method"]: (q, iters, r, J),
     J the method's Jacobian at q (None for the gradient method)."""
     rg = jax.lax.stop_gradient
@@ -152,7 +155,7 @@ def _loop(robot, tgt, links, q_init, weights, key, candidates, o, attempt=None, 
         attempt_iters=o["attempt_iters"] if attempt is None else attempt,
         nullspace=_secondary(o["nullspace"], rg(robot), links),
         nullspace_gain=o["nullspace_gain"], candidates=candidates, mask=o["mask"],
-        reseed=reseed)
+        reseed=reseed, group=group, sequential=o["nullspace"] is None, skip=skip)
 
 
 def _ok(robot, q, r, weights, o):
@@ -188,13 +191,20 @@ def _seeded_solve(robot, target, weights, q0, key, pool, links, o):
         seeds = jnp.where(jnp.asarray(o["mask"]), seeds, q0[:, None])
     q_init = seeds.reshape(B * restarts, n)
     tgt = jnp.repeat(target, restarts, axis=0)
-    q_sol, iters, r, J = _loop(robot, tgt, links, q_init, weights, k_loop, candidates, o)
+    # A target beyond the chain's reach gets one seed: the others could not do better.
+    far = _beyond_reach(rg(robot), rg(target), links, weights, o)[2]
+    skip = (far[:, None] & (jnp.arange(restarts) > 0)).reshape(B * restarts)
+    q_sol, iters, r, J = _loop(robot, tgt, links, q_init, weights, k_loop, candidates, o,
+                               group=restarts, skip=skip)
     ok, _, _ = _ok(robot, q_sol, r, weights, o)
     c = 0.5 * jnp.sum((r * weights) ** 2, axis=(-1, -2))
-    score = (~ok).astype(dtype) + c / (1.0 + c)
+    score = (~ok).astype(dtype) + c / (1.0 + c)  # none converged: the lowest cost
     secondary = _secondary(o["nullspace"], rg(robot), links)
     if secondary is not None:  # among seeds that meet the task, the lowest secondary cost
         score = jnp.where(ok, jax.nn.sigmoid(secondary[0](q_sol)).astype(dtype), score)
+    else:  # the seeds were tried in order (numerical.newton_loop): the first that converged
+        k = jnp.tile(jnp.arange(restarts, dtype=dtype), B)
+        score = jnp.where(ok, 0.5 * k / restarts, score)
     best = jnp.argmin(score.reshape(B, restarts), axis=-1)
 
     def pick(x):
@@ -226,14 +236,20 @@ def _singular(robot, q, J, target, links, weights, mask, rows):
     return ratio2 < SINGULAR_RATIO**2
 
 
+def _beyond_reach(robot, target, links, weights, o):
+    """(distance (N, L) of each target from its chain's first moving joint, the chain's reach
+    (L,), far (N,): some position-weighted target lies beyond reach + pos_tol)."""
+    anchors, reach = P.reach_bounds(robot, links)               # (L, 3), (L,)
+    dist = jnp.linalg.norm(target[..., :3, 3] - anchors, axis=-1)  # (N, L)
+    weighs_pos = jnp.all(weights[:, 3:] > 0, axis=-1)            # (L,)
+    return dist, reach, jnp.any(weighs_pos & (dist > reach + o["pos_tol"]), axis=-1)
+
+
 def _finish(robot, target, weights, q, iters, r, J, links, o):
     """Errors, success, status, reach and implicit gradients of flattened solutions."""
     rg = jax.lax.stop_gradient
     ok, pos, rot = _ok(rg(robot), q, r, weights, o)
-    anchors, reach = P.reach_bounds(rg(robot), links)            # (L, 3), (L,)
-    dist = jnp.linalg.norm(rg(target)[..., :3, 3] - anchors, axis=-1)  # (N, L)
-    weighs_pos = jnp.all(weights[:, 3:] > 0, axis=-1)             # (L,)
-    far = jnp.any(weighs_pos & (dist > reach + o["pos_tol"]), axis=-1)
+    dist, reach, far = _beyond_reach(rg(robot), rg(target), links, weights, o)
     sing = _singular(rg(robot), q, rg(J), rg(target), links, weights, o["mask"],
                      o["task_rows"])
     status = jnp.where(ok, jnp.where(sing, 1, 0),
@@ -472,7 +488,7 @@ def solve_ik(
     key: jax.Array | None = None,
     q0=None,
     active=None,
-    restarts: int = 2,
+    restarts: int = 8,
     method: str = "lm",
     pos_tol: float = 1e-6,
     rot_tol: float = 1e-5,
@@ -503,7 +519,8 @@ def solve_ik(
             a gripper's fingers. Default: all joints. Unknown names raise KeyError with the
             closest names. With a batched q0, seeds are matched to targets with the held
             joints at the first q0.
-        restarts: seeds per target solved side by side; the best is kept.
+        restarts: seeds per target (>= 1), tried in order until one converges (module
+            docstring); more cost only the targets that need them.
         method: "lm" (Levenberg-Marquardt with adaptive damping; default and fastest),
             "newton" (MR 6.2: body twist error and the Jacobian pseudo-inverse) or
             "gradient" (an optax optimiser on the weighted pose error plus `cost`).
