@@ -51,9 +51,13 @@ References:
     kinematics for the Universal Robots UR-5/UR-10 arms", Georgia Tech tech. report, 2013.
 """
 
+from jaxkin.ik.closed_form.models import DEVIATION_SAMPLES as DEVIATION_SAMPLES
+from jaxkin.ik.closed_form.models import NEAR_LIMIT as NEAR_LIMIT
+from jaxkin.ik.closed_form.models import POLISH_ITERATIONS as POLISH_ITERATIONS
 from jaxkin.ik.closed_form.models import AnalyticModel as AnalyticModel
 from jaxkin.ik.closed_form.models import analytic_ik as analytic_ik
 from jaxkin.ik.closed_form.models import analytic_model as analytic_model
+from jaxkin.ik.closed_form.models import default_tolerances as default_tolerances
 from jaxkin.ik.closed_form.solvers import ABB_IRB2400_10 as ABB_IRB2400_10
 from jaxkin.ik.closed_form.solvers import KUKA_KR6_R700_SIXX as KUKA_KR6_R700_SIXX
 from jaxkin.ik.closed_form.solvers import OPW_BRANCHES as OPW_BRANCHES
@@ -74,8 +78,11 @@ from jaxkin.ik.closed_form.solvers import ur_ik as ur_ik
 
 __all__ = [
     "ABB_IRB2400_10",
+    "DEVIATION_SAMPLES",
     "KUKA_KR6_R700_SIXX",
+    "NEAR_LIMIT",
     "OPW_BRANCHES",
+    "POLISH_ITERATIONS",
     "PUMA_BRANCHES",
     "STANFORD_BRANCHES",
     "UR_BRANCHES",
@@ -88,6 +95,7 @@ __all__ = [
     "URParameters",
     "analytic_ik",
     "analytic_model",
+    "default_tolerances",
     "opw_ik",
     "puma_ik",
     "spherical_wrist",

@@ -48,10 +48,14 @@ class AnalyticIKSolutions(NamedTuple):
             convention; finite everywhere, also in invalid slots.
         valid: (..., n_solutions) bool: the branch reaches the target (and respects the
             joint limits where they were applied).
+        residual: (..., n_solutions, 2) position (m) and rotation (rad) error of each
+            slot's FK pose against its target, from `analytic_ik` (on the robot itself);
+            None from the parameter-level solvers (`ur_ik`, `opw_ik`, ...).
     """
 
     q: jax.Array
     valid: jax.Array
+    residual: jax.Array | None = None
 
 
 class OPWParameters(NamedTuple):
