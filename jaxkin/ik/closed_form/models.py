@@ -239,8 +239,8 @@ def _stanford_model(robot, link, joints, tol):
     offset = np.array([-theta[0], -theta[1], 0.0, -theta[3], -theta[4], -theta[5]])
     solver_rows = [(a, al, d, th if i == 2 else 0.0) for i, (a, al, d, th) in enumerate(rows)]
     if tol > EXACT_TOL:  # the nominal table
-        solver_rows = [(0.0, al, 0.0 if i in (3, 4) else d, th)
-                       for i, ((_, _, d, th), al) in enumerate(zip(solver_rows, want, strict=True))]  # fmt: skip
+        pairs = enumerate(zip(solver_rows, want, strict=True))
+        solver_rows = [(0.0, al, 0.0 if i in (3, 4) else d, th) for i, ((_, _, d, th), al) in pairs]
     fk = lambda theta: _dh_fk_np(solver_rows, "RRPRRR", theta)  # noqa: E731
     return "stanford", params, base, np.ones(6), offset, fk
 
