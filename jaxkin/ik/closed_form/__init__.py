@@ -1,7 +1,8 @@
 """Closed-form inverse kinematics: every solution of 6-DOF arms with a known structure.
 
-Public as `jaxkin.analytic` (and `jaxkin.analytic_ik`). Two modules: `solvers` (the math of
-each structure on its parameters) and `models` (reading those parameters from a `Robot`). The
+Public as `jaxkin.analytic` (and `jaxkin.analytic_ik`). Three modules: `solvers` (the math of
+each structure on its parameters), `models` (reading those parameters from a `Robot`) and
+`polish` (LM on the robot itself, for robots near a structure). The
 old path `jaxkin.ik.analytic` re-exports these names for one release (deprecated).
 
 Each solver maps targets T_base_tool (..., 4, 4) to all its closed-form solutions at once:
@@ -24,9 +25,19 @@ solver                        sols   structure
 `ur_ik` (`URParameters`)      8      three parallel axes, non-spherical wrist (UR family)
 `spherical_wrist`             2      the ZYZ wrist of frames 3 -> 6, reused by the first three
 `analytic_ik(robot, ...)`     -      the bundled ur5 / puma560 / stanford_arm (or any robot
-                                     with one of these structures): frames, offsets and signs
-                                     mapped from the model itself and checked by FK
+                                     with one of these structures, OPW arms included): frames,
+                                     offsets and signs mapped from the model itself and
+                                     checked by FK; robots near a structure are polished
 ============================  =====  ==========================================================
+
+Calibrated robots: a robot whose joint placements are millimetres off a family (every real
+UR5 after calibration) is not of the family, so `analytic_model` reads the nearest nominal
+family model from it (``exact=False``, ``deviation`` = its largest FK difference, at most
+`NEAR_LIMIT`), and `analytic_ik` polishes each nominal branch by `POLISH_ITERATIONS`
+Levenberg-Marquardt steps on the robot's own FK (`polish`), all branches of all targets in
+one batch. Valid: the branch exists on the nominal model, its residual is within tolerance
+(`default_tolerances`) and within limits. Every result carries ``residual`` (position m,
+rotation rad per solution). Eager calls run one jitted program cached per robot and options.
 
 Decoupling (Handbook of Robotics, 2nd ed., section 1.7.1; MR section 6.1): for a spherical
 wrist the wrist centre p_c = p - c4 * z_tool depends on the first three joints only, so they
@@ -47,8 +58,10 @@ References:
     Handbook of Robotics, 2nd ed. (2016), ch. 1 section 1.7.1 and Tables 1.9-1.10.
     M. Brandstötter, A. Angerer, M. Hofbaur, "An analytical solution of the inverse
     kinematics problem of industrial serial manipulators with an ortho-parallel basis and a
-    spherical wrist", Austrian Robotics Workshop 2014. K. P. Hawkins, "Analytic inverse
-    kinematics for the Universal Robots UR-5/UR-10 arms", Georgia Tech tech. report, 2013.
+    spherical wrist", Austrian Robotics Workshop 2014. N. Yamashita, M. Fukushima, "On the
+    rate of convergence of the Levenberg-Marquardt method", Computing Suppl. 15 (2001).
+    K. P. Hawkins, "Analytic inverse kinematics for the Universal Robots UR-5/UR-10 arms",
+    Georgia Tech tech. report, 2013.
 """
 
 from jaxkin.ik.closed_form.models import DEVIATION_SAMPLES as DEVIATION_SAMPLES
