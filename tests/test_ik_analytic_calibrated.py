@@ -222,7 +222,7 @@ def test_calibrated_robot_matches_its_family_and_every_solution_is_exact(name):
     assert 1e-4 < model.deviation[1] < A.NEAR_LIMIT[1]
     q, T, qs, valid = _check_solutions(name, jnp.float64)
     # As many solutions as the nominal robot has: all 8 where the nominal robot has 8 ...
-    nominal = A.analytic_ik(case.nominal, jnp.asarray(T))
+    nominal = A.analytic_ik(case.nominal, jnp.asarray(T), residual=True)
     n_nominal, n_actual = np.asarray(nominal.valid).sum(-1), valid.sum(-1)
     assert np.all(np.asarray(nominal.residual)[np.asarray(nominal.valid)] < 1e-9)
     eight = n_nominal[:-1] == 8

@@ -36,8 +36,9 @@ family model from it (``exact=False``, ``deviation`` = its largest FK difference
 `NEAR_LIMIT`), and `analytic_ik` polishes each nominal branch by `POLISH_ITERATIONS`
 Levenberg-Marquardt steps on the robot's own FK (`polish`), all branches of all targets in
 one batch. Valid: the branch exists on the nominal model, its residual is within tolerance
-(`default_tolerances`) and within limits. Every result carries ``residual`` (position m,
-rotation rad per solution). Eager calls run one jitted program cached per robot and options.
+(`default_tolerances`) and within limits; ``residual`` holds each solution's position (m) and
+rotation (rad) error on the robot (``residual=True`` measures it on exact models too). Eager
+calls run one jitted program cached per robot and options.
 
 Decoupling (Handbook of Robotics, 2nd ed., section 1.7.1; MR section 6.1): for a spherical
 wrist the wrist centre p_c = p - c4 * z_tool depends on the first three joints only, so they

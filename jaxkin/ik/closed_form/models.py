@@ -629,7 +629,7 @@ def default_tolerances(dtype) -> tuple[float, float]:
 
 def analytic_ik(
     robot, target: jax.Array, link: str | None = None, *, within_limits: bool = True,
-    pos_tol: float | None = None, rot_tol: float | None = None,
+    pos_tol: float | None = None, rot_tol: float | None = None, residual: bool | None = None,
 ) -> AnalyticIKSolutions:
     """All closed-form IK solutions of a 6-DOF robot of (or near) a closed-form family.
 
@@ -661,12 +661,16 @@ def analytic_ik(
             revolute angles by +-2 pi into the limits where possible). Keyword-only.
         pos_tol, rot_tol: residual (m, rad) below which a polished branch is valid; default
             `default_tolerances` of the target's dtype. Unused for exact models. Keyword-only.
+        residual: measure each solution's residual by the robot's FK. None (default): on
+            robots near a family (where it decides validity) and not on exact models (whose
+            solutions are exact to rounding; the FK of every slot would triple the cost);
+            True: on exact models too. Keyword-only.
     Returns:
         `AnalyticIKSolutions` with q (..., n_solutions, 6) (8 for UR/PUMA/OPW, 4 for
         Stanford; slots as in `UR_BRANCHES` / `PUMA_BRANCHES` / `OPW_BRANCHES` /
-        `STANFORD_BRANCHES`), valid (..., n_solutions), and residual (..., n_solutions, 2):
-        position error (m) and rotation angle error (rad) of each slot's FK pose on the robot
-        against its target (finite in invalid slots too; rounding error on exact models).
+        `STANFORD_BRANCHES`), valid (..., n_solutions), and residual (..., n_solutions, 2)
+        (None where not measured): position error (m) and rotation angle error (rad) of each
+        slot's FK pose on the robot against its target (finite in invalid slots too).
     Raises:
         ValueError: bad target shape or tolerance, no solver fits the robot, or it is
             further than `NEAR_LIMIT` from the nearest family (the message names both).
@@ -679,16 +683,17 @@ def analytic_ik(
         for v, d, name, unit in ((pos_tol, tols[0], "pos_tol", "m"),
                                  (rot_tol, tols[1], "rot_tol", "rad"))
     )  # fmt: skip
-    key = (bool(within_limits), tols)
+    measure = (not model.exact) or bool(residual)
+    key = (bool(within_limits), tols, measure)
     program = programs.get(key)
     if program is None:
-        program = programs[key] = jax.jit(
-            functools.partial(_solve, model, within_limits=bool(within_limits), tols=tols)
-        )
+        program = programs[key] = jax.jit(functools.partial(
+            _solve, model, within_limits=bool(within_limits), tols=tols, measure=measure
+        ))  # fmt: skip
     return program(robot, target)
 
 
-def _solve(model: AnalyticModel, robot, target, *, within_limits: bool, tols):
+def _solve(model: AnalyticModel, robot, target, *, within_limits: bool, tols, measure: bool):
     """The jitted body of `analytic_ik` (model and options static, robot and target traced)."""
     R, p = split_pose(target)
     R, p = _apply_const(host.inverse(model.base), R, p, host.inverse(model.tool))
@@ -707,6 +712,8 @@ def _solve(model: AnalyticModel, robot, target, *, within_limits: bool, tols):
     valid = sol.valid
     if within_limits:
         q, valid = apply_limits(q, valid, model.lower, model.upper, rev)
+    if not measure:
+        return AnalyticIKSolutions(q, valid)
     residual = pose_residual(robot, q, target, link)
     if not model.exact:
         valid = valid & (residual[..., 0] <= tols[0]) & (residual[..., 1] <= tols[1])

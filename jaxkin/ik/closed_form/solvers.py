@@ -49,8 +49,9 @@ class AnalyticIKSolutions(NamedTuple):
         valid: (..., n_solutions) bool: the branch reaches the target (and respects the
             joint limits where they were applied).
         residual: (..., n_solutions, 2) position (m) and rotation (rad) error of each
-            slot's FK pose against its target, from `analytic_ik` (on the robot itself);
-            None from the parameter-level solvers (`ur_ik`, `opw_ik`, ...).
+            slot's FK pose against its target, from `analytic_ik` (on the robot itself, for
+            robots near a family or with ``residual=True``); None otherwise (and from the
+            parameter-level solvers `ur_ik`, `opw_ik`, ...).
     """
 
     q: jax.Array
