@@ -11,7 +11,11 @@ rate near the solution without an accept/reject test):
 
     dq = -(J^T J + lambda I)^-1 J^T r,    lambda = 1e-2 |r|^2 + eps (mean(diag(J^T J)) + 1),
 
-with r the target-frame pose residual and J its Jacobian (`jaxkin.ik.problem`); the eps term
+with r = -(w, p_t - p) the error twist at the link origin in world axes, w = vee(E - E^T)/2
+= sin(angle) axis of E = R_t R^T, and J the world-aligned Jacobian: d r / d q = J to first
+order in the angle, which is ~1e-3 rad at the start here and shrinks quadratically (this
+skips the logarithm and the left Jacobian of `jaxkin.ik.problem`: a smaller program to
+compile; w = 0 only at angle 0 or pi, and pi is unreachable from mrad starts). The eps term
 keeps the system regular at singular configurations, and steps are capped at 0.5 (2-norm,
 rad), so q stays finite on unreachable branches too. Both constants come from calibrated
 UR5 / PUMA runs of 10 steps: the factor 1e-2 (against 1) recovers ~1% more of the generating
@@ -28,7 +32,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxkin.ik.problem import poses, residual_and_jacobian
+from jaxkin.kinematics import tree
 from jaxkin.lie._numerics import safe_sqrt
 
 __all__ = ["pose_residual", "polish"]
@@ -63,9 +67,17 @@ def polish(robot, q: jax.Array, target: jax.Array, link: int, iterations: int) -
     eye = jnp.eye(n, dtype=q.dtype)
     floor = FLOOR * float(jnp.finfo(q.dtype).eps)
 
+    R_t, p_t = T[:, 0, :3, :3], T[:, 0, :3, 3]
+
     def step(_, x):
-        r, J = residual_and_jacobian(robot, x, T, (link,))
-        r, J = r[:, 0], J[:, 0]
+        P, J = tree.transforms_and_jacobians(robot, x, (link,), "world_aligned")
+        P, J = P[:, 0], J[:, 0]
+        # Error twist at the link origin in world axes, negated: r = -(w, p_t - p) with
+        # w = vee(E - E^T) / 2 = sin(angle) axis of E = R_t R^T (the angle is ~1e-3 here).
+        E = jnp.einsum("bij,bkj->bik", R_t, P[:, :, :3])
+        w = 0.5 * jnp.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0],
+                             E[:, 1, 0] - E[:, 0, 1]], -1)  # fmt: skip
+        r = -jnp.concatenate([w, p_t - P[:, :, 3]], -1)
         JtJ = jnp.einsum("bki,bkj->bij", J, J)
         g = jnp.einsum("bki,bk->bi", J, r)
         diag = jnp.trace(JtJ, axis1=-2, axis2=-1) / n
@@ -94,7 +106,7 @@ def pose_residual(robot, q: jax.Array, target: jax.Array, link: int) -> jax.Arra
         (..., k, 2): [|p(q) - p_target|, angle(R_target^T R(q))].
     """
     x, T = _rows(q, target)
-    P = poses(robot, x, (link,))[:, 0]
+    P = tree.transforms(robot, x, (link,), rows=3)[:, 0]
     T = T[:, 0]
     pos = safe_sqrt(jnp.sum((P[:, :, 3] - T[:, :3, 3]) ** 2, axis=-1))
     chord_sq = jnp.sum((P[:, :, :3] - T[:, :3, :3]) ** 2, axis=(-1, -2)) / 8.0
