@@ -334,7 +334,7 @@ def _ur_model(robot, link, joints, tol):
     return "ur", params, base, sign, np.zeros(6), fk
 
 
-def opw_fk_np(P: OPWParameters, theta) -> np.ndarray:
+def _opw_fk_np(P: OPWParameters, theta) -> np.ndarray:
     """Host float64 FK of the OPW chain (see `OPWParameters`) at geometric angles theta."""
     t1, t2, t3, t4, t5, t6 = (float(t) for t in theta)
     return (host.rot_z(t1) @ host.trans(P.a1, P.b, P.c1) @ host.rot_y(t2)
@@ -403,7 +403,7 @@ def _opw_model(robot, link, joints, tol):
     base[:3, :3] = R0
     base[:3, 3] = origin
     params = OPWParameters(a1=float(a1), a2=a2, b=float(b), c1=float(c1), c2=c2, c3=c3, c4=c4)
-    return "opw", params, base, sign, -theta0 * sign, lambda theta: opw_fk_np(params, theta)
+    return "opw", params, base, sign, -theta0 * sign, lambda theta: _opw_fk_np(params, theta)
 
 
 EXACT_TOL = 1e-9
@@ -413,7 +413,7 @@ NEAR_LIMIT = (0.02, 0.05)
 """How far a robot may be from the nearest nominal family model for `analytic_ik` to polish
 its branches instead of refusing: (position m, rotation rad) of the largest FK difference
 over `DEVIATION_SAMPLES` configurations (a UR5 with every joint placement off by 1 mm /
-1 mrad is 2-4 mm / 3-5 mrad away)."""
+1 mrad is 1.5-5 mm / 1-3.5 mrad away)."""
 
 DEVIATION_SAMPLES = 64
 """Random configurations (seeded, within limits clipped to +-pi) of the deviation figure."""
