@@ -259,14 +259,36 @@ def test_eager_calls_share_one_cached_program():
     case = _case("ur5")
     _, T = _targets("ur5")
     first = A.analytic_ik(case.actual, jnp.asarray(T))
-    again = A.analytic_ik(case.actual, jnp.asarray(T) + 0.0)
-    np.testing.assert_array_equal(first.q, again.q)
     programs = _entry(case.actual, None)[2]
     assert len(programs) == 1
     (program,) = programs.values()
-    assert program._cache_size() == 1
+    compiled = program._cache_size()
+    again = A.analytic_ik(case.actual, jnp.asarray(T) + 0.0)
+    np.testing.assert_array_equal(first.q, again.q)
+    assert len(programs) == 1 and program._cache_size() == compiled
     # Under the caller's jit and vmap the program is inlined: same answers.
     jitted = jax.jit(jax.vmap(lambda t: A.analytic_ik(case.actual, t)))(jnp.asarray(T[:4]))
     np.testing.assert_allclose(jitted.q, first.q[:4], atol=1e-12)
     with pytest.raises(ValueError, match="pos_tol"):
         A.analytic_ik(case.actual, jnp.asarray(T), pos_tol=-1.0)
+
+
+def test_gradients_through_the_polish_are_finite_and_match_finite_differences():
+    """d q / d target through the polished branches: finite (unreachable row included)."""
+    case = _case("ur5")
+    _, T = _targets("ur5")
+    T = jnp.asarray(T)
+    w = jnp.asarray(np.random.default_rng(6).normal(size=(8, 6)))
+
+    def f(T):
+        sol = A.analytic_ik(case.actual, T)
+        return jnp.sum(jnp.where(sol.valid[..., None], jnp.sin(sol.q) * w, 0.0))
+
+    g = np.asarray(jax.grad(f)(T))
+    assert np.all(np.isfinite(g))
+    h = 1e-6
+    for i in range(3):
+        E = np.zeros(T.shape)
+        E[0, i, 3] = h
+        fd = (f(T + E) - f(T - E)) / (2 * h)  # the cached forward program
+        np.testing.assert_allclose(g[0, i, 3], fd, rtol=1e-4, atol=1e-6)
