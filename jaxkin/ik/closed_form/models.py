@@ -703,6 +703,8 @@ def _solve(model: AnalyticModel, robot, target, *, within_limits: bool, tols, me
     q = sol.q * sign + jnp.asarray(model.offset, dtype)
     rev = np.asarray(_REVOLUTE[model.family])
     robot = robot.astype(dtype) if robot.dtype != dtype else robot
+    if robot.T_world_base is not None:  # targets are in the root frame, as the model's
+        robot = robot.replace(T_world_base=None)
     link = robot.link_index(model.link)
     if not model.exact:
         q = polish(robot, q, target, link, POLISH_ITERATIONS)
