@@ -2,8 +2,9 @@
 of 7-DOF SRS arms (KUKA iiwa) for a given arm angle.
 
 Public as `jaxkin.analytic` (and `jaxkin.analytic_ik`). Three modules: `solvers` (the math of
-each 6-DOF structure on its parameters), `models` (reading those parameters from a `Robot`)
-and `srs` (the 7-DOF SRS arm, its parameters and its robot mapping). The
+each 6-DOF structure on its parameters), `models` (reading those parameters from a
+`Robot`), `polish` (LM on the robot itself, for robots near a structure) and `srs` (the
+7-DOF SRS arm, its parameters and its robot mapping). The
 old path `jaxkin.ik.analytic` re-exports these names for one release (deprecated).
 
 Each solver maps targets T_base_tool (..., 4, 4) to all its closed-form solutions at once:
@@ -30,10 +31,21 @@ solver                        sols   structure
                                      `srs_arm_angle` gives psi of a q, `srs_model` the mapping,
                                      `srs_arm_angle_intervals` the psi within joint limits
 `analytic_ik(robot, ...)`     -      the bundled ur5 / puma560 / stanford_arm (or any robot
-                                     with one of these structures): frames, offsets and signs
-                                     mapped from the model itself and checked by FK; iiwa14
-                                     (any SRS arm) with ``arm_angle=``
+                                     with one of these structures, OPW arms included): frames,
+                                     offsets and signs mapped from the model itself and
+                                     checked by FK; robots near a structure are polished;
+                                     iiwa14 (any SRS arm) with ``arm_angle=``
 ============================  =====  ==========================================================
+
+Calibrated robots: a robot whose joint placements are millimetres off a family (every real
+UR5 after calibration) is not of the family, so `analytic_model` reads the nearest nominal
+family model from it (``exact=False``, ``deviation`` = its largest FK difference, at most
+`NEAR_LIMIT`), and `analytic_ik` polishes each nominal branch by `POLISH_ITERATIONS`
+Levenberg-Marquardt steps on the robot's own FK (`polish`), all branches of all targets in
+one batch. Valid: the branch exists on the nominal model, its residual is within tolerance
+(`default_tolerances`) and within limits; ``residual`` holds each solution's position (m) and
+rotation (rad) error on the robot (``residual=True`` measures it on exact models too). Eager
+calls run one jitted program cached per robot and options.
 
 Decoupling (Handbook of Robotics, 2nd ed., section 1.7.1; MR section 6.1): for a spherical
 wrist the wrist centre p_c = p - c4 * z_tool depends on the first three joints only, so they
@@ -54,13 +66,19 @@ References:
     Handbook of Robotics, 2nd ed. (2016), ch. 1 section 1.7.1 and Tables 1.9-1.10.
     M. Brandstötter, A. Angerer, M. Hofbaur, "An analytical solution of the inverse
     kinematics problem of industrial serial manipulators with an ortho-parallel basis and a
-    spherical wrist", Austrian Robotics Workshop 2014. K. P. Hawkins, "Analytic inverse
-    kinematics for the Universal Robots UR-5/UR-10 arms", Georgia Tech tech. report, 2013.
+    spherical wrist", Austrian Robotics Workshop 2014. N. Yamashita, M. Fukushima, "On the
+    rate of convergence of the Levenberg-Marquardt method", Computing Suppl. 15 (2001).
+    K. P. Hawkins, "Analytic inverse kinematics for the Universal Robots UR-5/UR-10 arms",
+    Georgia Tech tech. report, 2013.
 """
 
+from jaxkin.ik.closed_form.models import DEVIATION_SAMPLES as DEVIATION_SAMPLES
+from jaxkin.ik.closed_form.models import NEAR_LIMIT as NEAR_LIMIT
+from jaxkin.ik.closed_form.models import POLISH_ITERATIONS as POLISH_ITERATIONS
 from jaxkin.ik.closed_form.models import AnalyticModel as AnalyticModel
 from jaxkin.ik.closed_form.models import analytic_ik as analytic_ik
 from jaxkin.ik.closed_form.models import analytic_model as analytic_model
+from jaxkin.ik.closed_form.models import default_tolerances as default_tolerances
 from jaxkin.ik.closed_form.solvers import ABB_IRB2400_10 as ABB_IRB2400_10
 from jaxkin.ik.closed_form.solvers import KUKA_KR6_R700_SIXX as KUKA_KR6_R700_SIXX
 from jaxkin.ik.closed_form.solvers import OPW_BRANCHES as OPW_BRANCHES
@@ -89,8 +107,11 @@ from jaxkin.ik.closed_form.srs import srs_model as srs_model
 
 __all__ = [
     "ABB_IRB2400_10",
+    "DEVIATION_SAMPLES",
     "KUKA_KR6_R700_SIXX",
+    "NEAR_LIMIT",
     "OPW_BRANCHES",
+    "POLISH_ITERATIONS",
     "PUMA_BRANCHES",
     "SRS_BRANCHES",
     "STANFORD_BRANCHES",
@@ -107,6 +128,7 @@ __all__ = [
     "URParameters",
     "analytic_ik",
     "analytic_model",
+    "default_tolerances",
     "opw_ik",
     "puma_ik",
     "spherical_wrist",
