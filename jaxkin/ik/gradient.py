@@ -15,11 +15,15 @@ method="lm" for pure pose targets and this method when the cost matters.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
-import optax
 
 from jaxkin.ik import problem as P
+
+if TYPE_CHECKING:
+    import optax
 
 __all__ = ["default_optimizer", "gradient_loop"]
 
@@ -27,11 +31,15 @@ __all__ = ["default_optimizer", "gradient_loop"]
 def default_optimizer() -> optax.GradientTransformation:
     """L-BFGS with optax's zoom line search: curvature-aware, so it reaches pose tolerances
     on the ill-conditioned pose residual where Adam stalls at millimetres."""
+    import optax  # here, not at import: only this method needs it (0.12 s of every CLI run)
+
     return optax.lbfgs()
 
 
 def _needs_value(opt) -> bool:
     """optax optimisers with a line search take value, grad and value_fn in update."""
+    import optax
+
     return isinstance(opt, optax.GradientTransformationExtraArgs)
 
 
@@ -42,6 +50,8 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
     With a joint `mask` (n,) (True: solved for), the other coordinates keep their values in
     q_init exactly (their gradients are zeroed and their updates discarded).
     """
+    import optax
+
     N, n = q_init.shape
     lo, hi, wrap = P.limits(robot)
     opt = optimizer if optimizer is not None else default_optimizer()
