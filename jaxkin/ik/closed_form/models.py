@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.ik.closed_form.chain import chain_fk, concrete
 from jaxkin.ik.closed_form.polish import polish, pose_residual
 from jaxkin.ik.closed_form.solvers import (
     AnalyticIKSolutions,
@@ -92,13 +93,7 @@ _REVOLUTE = {
 
 
 def _np(x) -> np.ndarray:
-    try:
-        return np.asarray(x, dtype=np.float64)
-    except (TypeError, jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
-        raise ValueError(
-            "analytic_ik: the robot's geometry must be concrete (close over the robot in "
-            "jax.jit instead of passing it as a traced argument)"
-        ) from None
+    return concrete(x, "analytic_ik")
 
 
 def _chain(robot, link: str) -> list[int]:
@@ -108,33 +103,12 @@ def _chain(robot, link: str) -> list[int]:
 
 
 def _np_chain(robot, link: str, q) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Host float64 FK of the chain to `link`: T_world_link and each moving joint's frame.
-
-    The joint frames are T_world_parent @ T_parent_joint (before the joint's motion), so
-    their rotation applied to ``robot.axis`` is the joint axis in world. Only fixed,
-    revolute, continuous and prismatic joints (no mimic) are supported here.
-    """
-    Tp, Tc = _np(robot.T_parent_joint), _np(robot.T_joint_child)
-    axis, off = _np(robot.axis), _np(robot.q_offset)
-    T = np.eye(4)
-    frames = []
-    for i in robot.ancestors(link):
-        j = robot.link_joint[i]
-        if j < 0:
-            continue
-        info = robot.joints[j]
-        F = T @ Tp[j]
-        motion = np.eye(4)
-        if info.kind != "fixed":
-            if info.mimic >= 0 or info.kind not in ("revolute", "continuous", "prismatic"):
-                raise ValueError(f"joint {info.name!r}: kind {info.kind!r} is not supported")
-            frames.append(F)
-            v = float(q[info.q_index[0]]) + off[j]
-            if info.kind == "prismatic":
-                motion = host.trans(*(v * axis[j]))
-            else:
-                motion = host.rot_axis(axis[j], v)
-        T = F @ motion @ (Tc[j] if info.has_post else np.eye(4))
+    """Host float64 FK of the chain to `link` at coordinates q (with ``robot.q_offset``):
+    T_world_link and each moving joint's frame before its motion (`chain.chain_fk`)."""
+    off = _np(robot.q_offset)
+    motions = [float(q[robot.joints[j].q_index[0]]) + off[j] if robot.joints[j].mimic < 0
+               else 0.0 for j in _chain(robot, link)]
+    T, frames, _ = chain_fk(robot, link, motions, who="analytic_ik")
     return T, frames
 
 

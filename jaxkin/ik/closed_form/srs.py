@@ -53,6 +53,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.ik.closed_form.chain import chain_fk, concrete
 from jaxkin.ik.closed_form.solvers import (
     AnalyticIKSolutions,
     apply_limits,
@@ -494,39 +495,13 @@ class SRSModel(NamedTuple):
 
 
 def _np(x) -> np.ndarray:
-    try:
-        return np.asarray(x, dtype=np.float64)
-    except (TypeError, jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
-        raise ValueError(
-            "srs_model: the robot's geometry must be concrete (close over the robot in "
-            "jax.jit instead of passing it as a traced argument)"
-        ) from None
+    return concrete(x, "srs_model")
 
 
 def _host_chain(robot, link: str, motion) -> tuple[np.ndarray, list[np.ndarray], list[int]]:
-    """Host float64 FK to `link` with joint motions `motion` (7,), root first.
-
-    Returns T_root_link, the frame of each moving joint before its motion (its rotation maps
-    ``robot.axis`` to the world axis) and the moving joints' indices.
-    """
-    Tp, Tc, axis = _np(robot.T_parent_joint), _np(robot.T_joint_child), _np(robot.axis)
-    T, frames, joints = np.eye(4), [], []
-    for i in robot.ancestors(link):
-        j = robot.link_joint[i]
-        if j < 0:
-            continue
-        info = robot.joints[j]
-        F = T @ Tp[j]
-        M = np.eye(4)
-        if info.kind != "fixed":
-            if info.kind not in ("revolute", "continuous") or info.mimic >= 0:
-                raise ValueError(f"srs: joint {info.name!r} ({info.kind}) is not a plain revolute")
-            if len(joints) < len(motion):
-                M = host.rot_axis(axis[j], float(motion[len(joints)]))
-            frames.append(F)
-            joints.append(j)
-        T = F @ M @ (Tc[j] if info.has_post else np.eye(4))
-    return T, frames, joints
+    """Host float64 FK to `link` with joint motions `motion` (7,), root first
+    (`chain.chain_fk`, revolute joints only)."""
+    return chain_fk(robot, link, motion, who="srs_model", prismatic=False)
 
 
 def _srs_fk_np(P: SRSParameters, theta) -> np.ndarray:
