@@ -247,6 +247,11 @@ def newton_loop(
         def cond(s: _State):
             return (s.it < cap) & jnp.any(s.elem < N)
 
+        def after_converged(solved):
+            """(N,) bool: an earlier seed of the element's group has converged."""
+            g = solved.reshape(-1, group).astype(jnp.int32)
+            return ((jnp.cumsum(g, axis=1) - g) > 0).reshape(N)
+
         def hand_out(s: _State) -> _State:
             """Finished elements write their best back; free slots take the next ready
             elements (in index order) and start fresh on their seeds."""
@@ -265,8 +270,7 @@ def newton_loop(
                 # are never needed. Slots that no due seed can use start later seeds early
                 # (in index order), which changes only when, not what, is computed: the
                 # answer is the first converged seed, or the best of all when none converges.
-                g = solved.reshape(-1, group).astype(jnp.int32)
-                after = ((jnp.cumsum(g, axis=1) - g) > 0).reshape(N)  # a seed before converged
+                after = after_converged(solved)
                 due = s.pending & ~after & (first_of_group | jnp.roll(failed, 1))
                 early = s.pending & ~after & ~due
                 n_due = jnp.cumsum(due.astype(jnp.int32))
@@ -372,8 +376,7 @@ def newton_loop(
         def body(s: _State):
             s = work(s)
             if sequential and group > 1:  # seeds after a converged one stop: not needed
-                g = s.solved.reshape(-1, group).astype(jnp.int32)
-                after = ((jnp.cumsum(g, axis=1) - g) > 0).reshape(N)
+                after = after_converged(s.solved)
                 live = s.elem < N
                 s = s._replace(done=s.done | (live & after[jnp.minimum(s.elem, N - 1)]))
             return hand_out(s)
