@@ -32,7 +32,6 @@ from jaxkin.kinematics import tree
 from jaxkin.kinematics.fk import link_poses, resolve_links
 from jaxkin.kinematics.hessian import jacobian_dot as jacobian_dot  # closed form, H qdot
 from jaxkin.kinematics.tree import FRAMES as FRAMES
-from jaxkin.lie import se3
 from jaxkin.model.robot import Robot
 from jaxkin.model.stack import over_robots
 
@@ -149,6 +148,19 @@ def _jacobian_autodiff(robot: Robot, q: jax.Array, links: tuple[int, ...], frame
     tangents = jnp.broadcast_to(eye, (qb.shape[0], n, n))
     # One forward-mode tangent per coordinate, vectorised: dT has shape (B, n, 4, 4).
     dT = jax.vmap(lambda t: jax.jvp(pose, (qb,), (t,))[1], in_axes=-2, out_axes=-3)(tangents)
-    twists = se3.vee(dT @ se3.inverse(T)[..., None, :, :])  # (B, n, 6) spatial twists
-    J = tree.change_frame(jnp.swapaxes(twists, -1, -2), T, frame)
+    # The spatial twists [dT T^-1]^vee = (vee(dR R^T), dp - w x p), written out elementwise:
+    # as a batched (4, 4) matmul XLA:CPU took 1.4x as long for the whole Jacobian.
+    R, p = T[:, None, :3, :3], T[:, None, :3, 3]
+    dR, dp = dT[..., :3, :3], dT[..., :3, 3]
+
+    def row_dot(a, b):  # row a of dR . row b of R, (B, n)
+        return jnp.sum(dR[..., a, :] * R[..., b, :], axis=-1)
+
+    w = jnp.stack([row_dot(2, 1), row_dot(0, 2), row_dot(1, 0)], axis=-2)  # (B, 3, n)
+    pt = jnp.swapaxes(jnp.broadcast_to(p, dp.shape), -1, -2)  # (B, 3, n)
+    w_x_p = jnp.stack([w[:, 1] * pt[:, 2] - w[:, 2] * pt[:, 1],
+                       w[:, 2] * pt[:, 0] - w[:, 0] * pt[:, 2],
+                       w[:, 0] * pt[:, 1] - w[:, 1] * pt[:, 0]], axis=-2)
+    v = jnp.swapaxes(dp, -1, -2) - w_x_p
+    J = tree.change_frame(jnp.concatenate([w, v], axis=-2), T, frame)
     return J.reshape(*batch, 6, n)
