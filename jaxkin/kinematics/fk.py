@@ -15,6 +15,7 @@ import functools
 from collections.abc import Sequence
 
 import jax
+import numpy as np
 
 from jaxkin.kinematics import tree
 from jaxkin.kinematics.tree import LEVELS_MIN_JOINTS as LEVELS_MIN_JOINTS
@@ -33,12 +34,31 @@ def _poses(robot: Robot, q: jax.Array, links: tuple[int, ...], traversal: str,
     return out.reshape(*batch, 4, 4) if single else out.reshape(*batch, len(links), 4, 4)
 
 
+_RESOLVED: dict = {}
+"""Answers of `resolve_links` by (topology, links, traversal): an eager call on a robot it has
+seen skips the name lookups and the traversal check. The key holds the ids of the robot's
+static tuples and the value the tuples themselves, so an id is never reused while cached."""
+
+
 def resolve_links(robot: Robot, links, traversal: str = "auto") -> tuple[int, ...]:
     """Link indices for names/indices (KeyError with close names), checked before tracing."""
     if isinstance(links, str) or not hasattr(links, "__iter__"):
         raise TypeError(f"links: expected a sequence of link names or indices, got {links!r}")
+    links = tuple(links)
+    try:  # (bools hash like 0 and 1 but are refused as indices, below)
+        key = (None if any(isinstance(x, bool | np.bool_) for x in links)
+               else (id(robot.link_names), id(robot.joints), links, traversal))
+        hit = None if key is None else _RESOLVED.get(key)
+    except TypeError:  # an unhashable entry: resolved below, which names it
+        key = hit = None
+    if hit is not None and hit[0] is robot.link_names and hit[1] is robot.joints:
+        return hit[2]
     idx = tuple(robot.link_index(link) for link in links)
     tree.choose_traversal(robot, idx, traversal)  # validates `traversal` at call time
+    if key is not None:
+        if len(_RESOLVED) >= 1024:
+            _RESOLVED.clear()
+        _RESOLVED[key] = (robot.link_names, robot.joints, idx)
     return idx
 
 

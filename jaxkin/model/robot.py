@@ -64,6 +64,9 @@ def axis_code(axis: np.ndarray) -> str:
     return ""
 
 
+_FLOATS = frozenset(jnp.dtype(t) for t in ("float16", "bfloat16", "float32", "float64"))
+
+
 @dataclasses.dataclass(frozen=True)
 class JointInfo:
     """Static description of one joint (hashable; part of the Robot's treedef).
@@ -288,9 +291,11 @@ class Robot:
 
     def check_q(self, q) -> jax.Array:
         """q as an array, checked to end in (num_joints,) at trace time."""
-        q = jnp.asarray(q)
-        if not jnp.issubdtype(q.dtype, jnp.floating):
-            q = q.astype(self.dtype)
+        # A float jax.Array (what loops pass) skips jnp.asarray, a few us per eager call.
+        if not (isinstance(q, jax.Array) and q.dtype in _FLOATS):
+            q = jnp.asarray(q)
+            if not jnp.issubdtype(q.dtype, jnp.floating):
+                q = q.astype(self.dtype)
         if q.ndim == 0 or q.shape[-1] != self.num_joints:
             raise ValueError(
                 f"q: expected shape (..., {self.num_joints}) for the {self.num_joints} "
