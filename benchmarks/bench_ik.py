@@ -14,6 +14,12 @@ time apart. "single seed" rows are TRAC-IK-style: one guess per target, no resta
 
     python benchmarks/bench_ik.py            # full protocol (a few minutes with peers)
     python benchmarks/bench_ik.py --quick    # 128 targets, jaxkin and roboticstoolbox only
+    python benchmarks/bench_ik.py --robots erd   # every 6/7-DOF arm of example-robot-data
+
+The example-robot-data rows (`ERD_ARMS`) are jaxkin alone (float32, float64 and a single seed),
+loaded with `jaxkin.load_urdf` from the files as shipped and judged by Pinocchio's FK of the
+same files, with 1,024 targets each (128 with --quick); one table is printed per arm as it
+finishes.
 """
 
 from __future__ import annotations
@@ -75,21 +81,80 @@ class PinFK:
         return out
 
 
+ERD_ARMS = {
+    # name: (URDF inside example-robot-data's robots/ folder, end-effector link)
+    "erd:ur3": ("ur_description/urdf/ur3_robot.urdf", "ee_link"),
+    "erd:ur5": ("ur_description/urdf/ur5_robot.urdf", "ee_link"),
+    "erd:ur10": ("ur_description/urdf/ur10_robot.urdf", "ee_link"),
+    "erd:panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
+    "erd:kinova": ("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
+    "erd:xarm7": ("xarm_description/urdf/xarm7.urdf", "link_eef"),
+    "erd:z1": ("z1_description/urdf/z1.urdf", "gripperStator"),
+    "erd:talos_left_arm": ("talos_data/robots/talos_left_arm.urdf", "wrist_left_ft_tool_link"),
+}
+"""The 6- and 7-DOF arms of example-robot-data (issue 12's sweep). Their gripper coordinates
+(Panda, Z1, TALOS) do not move the end effector; the solver leaves them at their seeds."""
+
+
+def erd_path(name):
+    import importlib.metadata
+    import pathlib
+
+    dist = importlib.metadata.distribution("example-robot-data")
+    root = pathlib.Path(dist.locate_file("cmeel.prefix/share/example-robot-data/robots"))
+    return root / ERD_ARMS[name][0]
+
+
+class FileFK(PinFK):
+    """Float64 Pinocchio FK of one frame, on the original URDF file (not jaxkin's export).
+
+    Coordinates are matched by joint name; Pinocchio's (cos, sin) pair of a continuous joint
+    is filled from the angle, and joints jaxkin does not have as coordinates (a mimic
+    finger) are left at 0, which does not move the frame measured.
+    """
+
+    def __init__(self, path, robot, link):
+        import pinocchio as pin
+
+        self.pin = pin
+        self.model = pin.buildModelFromUrdf(str(path))
+        self.data = self.model.createData()
+        self.frame = self.model.getFrameId(link, pin.BODY)  # the link, not its joint
+        self.slots = []  # (index into jaxkin's q or -1, idx_q, nq)
+        for i in range(1, self.model.njoints):
+            j, nm = self.model.joints[i], self.model.names[i]
+            k = robot.joint_names.index(nm) if nm in robot.joint_names else -1
+            self.slots.append((k, j.idx_q, j.nq))
+
+    def q_pin(self, q):
+        out = self.pin.neutral(self.model)
+        for k, iq, nq in self.slots:
+            if k >= 0:
+                out[iq:iq + nq] = [np.cos(q[k]), np.sin(q[k])] if nq == 2 else q[k]
+        return out
+
+
+
 def problem(name, n):
     import jax
     import jax.numpy as jnp
 
     import jaxkin
 
-    robot = jaxkin.robots.get(name, dtype=jnp.float64)
-    link = "panda_hand_tcp" if name == "panda" else jaxkin.robots.end_effector(robot)
+    if name in ERD_ARMS:
+        path = erd_path(name)
+        robot = jaxkin.load_urdf(str(path), dtype=jnp.float64)
+        link = ERD_ARMS[name][1]
+    else:
+        robot = jaxkin.robots.get(name, dtype=jnp.float64)
+        link = "panda_hand_tcp" if name == "panda" else jaxkin.robots.end_effector(robot)
     lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
     lo_s, hi_s = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
     q_true = np.asarray(jax.random.uniform(jax.random.PRNGKey(0), (n, len(lo)), jnp.float64,
                                            lo_s, hi_s))
     q_guess = np.asarray(jax.random.uniform(jax.random.PRNGKey(1), (n, len(lo)), jnp.float64,
                                             lo_s, hi_s))
-    fk = PinFK(robot, link)
+    fk = FileFK(path, robot, link) if name in ERD_ARMS else PinFK(robot, link)
     return robot, link, q_true, q_guess, fk(q_true), fk, lo, hi
 
 
@@ -238,10 +303,16 @@ def run_mr(rows, name, robot, link, targets, q_guess, fk, lo, hi, n):
                  "iters_max": -1})
 
 
+COLUMNS = ["robot", "solver", "dtype", "strict", "strict_in_limits", "loose", "loose_in_limits",
+           "batch_s", "per_target_ms_med", "per_target_ms_p95", "compile_s", "iters_max"]
+
+
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--robots", default="panda,ur5")
+    ap.add_argument("--robots", default="panda,ur5",
+                    help="comma-separated: bundled robots (panda, ur5, ...), example-robot-data "
+                         f"arms ({', '.join(ERD_ARMS)}), or 'erd' for all of those arms")
     ap.add_argument("--no-peers", action="store_true")
     args = ap.parse_args(argv)
 
@@ -251,7 +322,10 @@ def main(argv=None) -> list[dict]:
     n = 128 if args.quick else 1024
     print(device_info())
     rows: list[dict] = []
+    names = []
     for name in args.robots.split(","):
+        names += list(ERD_ARMS) if name == "erd" else [name]
+    for name in names:
         robot, link, q_true, q_guess, targets, fk, lo, hi = problem(name, n)
         for dtype in ("float32", "float64"):
             run_jaxkin(rows, name, robot, link, targets, q_guess, fk, lo, hi, dtype,
@@ -259,7 +333,8 @@ def main(argv=None) -> list[dict]:
         run_jaxkin(rows, name, robot, link, targets, q_guess, fk, lo, hi, "float64",
                    "jaxkin single seed", q0=q_guess, restarts=1, seed_pool=0,
                    attempt_iters=100)
-        if args.no_peers:
+        if args.no_peers or name in ERD_ARMS:
+            print_table([r for r in rows if r["robot"] == name], COLUMNS)
             continue
         peers = [("rtb", run_rtb, (rows, name, q_true, q_guess, True)),
                  ("rtb", run_rtb, (rows, name, q_true, q_guess, False)),
@@ -274,12 +349,9 @@ def main(argv=None) -> list[dict]:
                 fn(*fn_args)
             except Exception as e:  # a missing or broken peer is reported, not fatal
                 print(f"[{label} skipped: {type(e).__name__}: {e}]")
-    cols = ["robot", "solver", "dtype", "strict", "strict_in_limits", "loose",
-            "loose_in_limits", "batch_s", "per_target_ms_med", "per_target_ms_p95",
-            "compile_s", "iters_max"]
-    print_table(rows, cols)
+    print_table(rows, COLUMNS)
     by = {(r["robot"], r["solver"], r["dtype"]): r for r in rows}
-    for name in args.robots.split(","):
+    for name in names:
         ours = by.get((name, "jaxkin solve_ik (defaults)", "float64"))
         peer = by.get((name, "rtb ik_LM 100 searches", "float64"))
         if ours and peer:
