@@ -101,6 +101,13 @@ def _parse() -> argparse.Namespace:
         help="after the one-thread tables, rerun jaxkin alone with XLA's default threads in a "
         "subprocess and print that table too",
     )
+    p.add_argument(
+        "--huge-pages",
+        action="store_true",
+        help="after the one-thread tables, rerun jaxkin alone in a subprocess whose malloc "
+        "asks for transparent huge pages (GLIBC_TUNABLES=glibc.malloc.hugetlb=1; see "
+        "benchmarks/README.md) and print that table too",
+    )
     p.add_argument("--jaxkin-only", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="write machine-readable results (JSON) here")
@@ -160,6 +167,7 @@ def main() -> None:
         "batches": ", ".join(str(b) for b in args.batches),
         "repeats": f"median of 3..{args.repeats} (budget {args.budget:g} s per measurement)",
         "pinocchio loop": f"timed on min(B, {args.pin_cap}) configs per call, extrapolated to B",
+        "output memory": rb.huge_pages(),
     }
     print_header(
         "bench_fk: forward kinematics, jaxkin vs Pinocchio / pytorch_kinematics / PyRoki (CPU)",
@@ -193,13 +201,16 @@ def main() -> None:
         with open(args.out, "w") as f:
             json.dump(results, f, indent=1, default=str)
         print(f"wrote {args.out}")
+    same = ["--jaxkin-only", "--robots", ",".join(args.robots),
+            "--batches", ",".join(str(b) for b in args.batches),
+            "--repeats", str(args.repeats), "--budget", str(args.budget)]
+    if args.huge_pages and not args.jaxkin_only:
+        rb.rerun_with_huge_pages(__file__, ["--threads", str(args.threads), *same],
+                                 "jaxkin alone, malloc asking for huge pages, same batches")
     if args.both_cores and not args.jaxkin_only:
         import subprocess
 
-        cmd = [sys.executable, os.path.abspath(__file__), "--threads", "0", "--jaxkin-only",
-               "--robots", ",".join(args.robots),
-               "--batches", ",".join(str(b) for b in args.batches),
-               "--repeats", str(args.repeats), "--budget", str(args.budget)]
+        cmd = [sys.executable, os.path.abspath(__file__), "--threads", "0", *same]
         print("=== jaxkin with XLA's default threads (both cores), same batches ===", flush=True)
         subprocess.run(cmd, check=True)
 

@@ -62,6 +62,11 @@ def _parse() -> argparse.Namespace:
                         "most (default 1024)")
     p.add_argument("--threads", type=int, default=1,
                    help="CPU threads per library (default 1; 0: library defaults)")
+    p.add_argument("--huge-pages", action="store_true",
+                   help="after the tables, rerun jaxkin alone in a subprocess whose malloc asks "
+                        "for transparent huge pages (GLIBC_TUNABLES=glibc.malloc.hugetlb=1; see "
+                        "benchmarks/README.md) and print that table too")
+    p.add_argument("--jaxkin-only", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="write machine-readable results (JSON) here")
     args = p.parse_args()
@@ -118,7 +123,10 @@ def main() -> None:
         "batches": ", ".join(str(b) for b in args.batches),
         "repeats": f"median of 3..{args.repeats} (budget {args.budget:g} s per measurement)",
         "host loops": f"timed on min(B, {args.host_cap}) configs per call, extrapolated to B",
+        "output memory": rb.huge_pages(),
     }
+    if args.jaxkin_only:
+        rtb = pin = None
     print_header("bench_hessian: Panda end-effector kinematic Hessian (6, 7, 7), jaxkin closed "
                  "form vs jacfwd(jacobian) / roboticstoolbox hessian0 / Pinocchio (CPU)", meta)
 
@@ -247,8 +255,10 @@ def main() -> None:
     print_table(rows, ["library", "frame", "B", "us/call", "best us", "configs/s", "compile s",
                        "closed form vs this", "note"])
     big = [r for r in rows if r["library"] == "jaxkin closed form" and r["B"] == 65536]
+    pages = (" (malloc asking for huge pages)"
+             if rb.HUGE_PAGES in os.environ.get("GLIBC_TUNABLES", "") else "")
     for r in big:
-        print(f"goal (issue 16): >= {GOAL:,.0f} configs/s at B = 65536, {r['frame']}: "
+        print(f"goal (issue 16): >= {GOAL:,.0f} configs/s at B = 65536, {r['frame']}{pages}: "
               f"{r['configs/s']:,.0f} configs/s ({'met' if r['configs/s'] >= GOAL else 'not met'})")
     end_load = rb.load_average()
     print(f"\nload average at end: {end_load}; timing took {time.perf_counter() - t_start:.0f} s")
@@ -258,6 +268,12 @@ def main() -> None:
         with open(args.out, "w") as fh:
             json.dump(out, fh, indent=1, default=str)
         print(f"wrote {args.out}")
+    if args.huge_pages and not args.jaxkin_only:
+        rb.rerun_with_huge_pages(__file__, [
+            "--jaxkin-only", "--batches", ",".join(str(b) for b in args.batches),
+            "--repeats", str(args.repeats), "--budget", str(args.budget),
+            "--threads", str(args.threads)],
+            "jaxkin alone, malloc asking for huge pages, same batches")
 
 
 if __name__ == "__main__":

@@ -484,6 +484,41 @@ def configure_threads(n: int) -> str:
     return f"{n} (torch.set_num_threads, OMP_NUM_THREADS" + (", XLA_FLAGS)" if n == 1 else ")")
 
 
+HUGE_PAGES = "glibc.malloc.hugetlb=1"
+"""The glibc tunable that makes malloc ask for transparent huge pages (madvise) on the large
+blocks it maps, which is where XLA:CPU puts a big output."""
+
+
+def huge_pages() -> str:
+    """One line on how fresh output memory is faulted in: the kernel's transparent-huge-page
+    mode and whether this process's malloc asks for huge pages (`HUGE_PAGES`)."""
+    try:
+        with open("/sys/kernel/mm/transparent_hugepage/enabled") as f:
+            thp = f.read().split("[")[1].split("]")[0]
+    except (OSError, IndexError):
+        thp = "unknown"
+    asked = HUGE_PAGES in os.environ.get("GLIBC_TUNABLES", "")
+    return (f"THP mode '{thp}'; GLIBC_TUNABLES={HUGE_PAGES} " + ("set" if asked else "not set")
+            + (" (4 KiB pages: every fresh output pays a page fault per 4 KiB)"
+               if thp == "madvise" and not asked else ""))
+
+
+def rerun_with_huge_pages(script: str, argv: Sequence[str], title: str) -> None:
+    """Run `script` again in a subprocess whose malloc asks for transparent huge pages.
+
+    On Linux with THP in "madvise" mode (this machine), a batched call's output larger than
+    glibc's mmap threshold (32 MiB at most) is a fresh mapping each call, faulted in 4 KiB at
+    a time; with ``GLIBC_TUNABLES=glibc.malloc.hugetlb=1`` (glibc >= 2.35) malloc madvises
+    those mappings and the kernel faults them in 2 MiB pages. Nothing in jaxkin changes; this
+    is a setting a user makes for their process.
+    """
+    env = dict(os.environ)
+    tun = env.get("GLIBC_TUNABLES", "")
+    env["GLIBC_TUNABLES"] = f"{tun}:{HUGE_PAGES}" if tun else HUGE_PAGES
+    print(f"=== {title} (GLIBC_TUNABLES={env['GLIBC_TUNABLES']}) ===", flush=True)
+    subprocess.run([sys.executable, os.path.abspath(script), *argv], env=env, check=True)
+
+
 def cpu_model() -> str:
     """CPU model name from lscpu (falls back to platform.processor())."""
     try:
