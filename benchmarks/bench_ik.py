@@ -314,6 +314,9 @@ def main(argv=None) -> list[dict]:
                     help="comma-separated: bundled robots (panda, ur5, ...), example-robot-data "
                          f"arms ({', '.join(ERD_ARMS)}), or 'erd' for all of those arms")
     ap.add_argument("--no-peers", action="store_true")
+    ap.add_argument("--emitters", action="store_true",
+                    help="also time jaxkin's defaults compiled with XLA's default emitters "
+                         "(jaxkin.compiled.use_options(False)) beside its own choice")
     args = ap.parse_args(argv)
 
     import jax
@@ -330,6 +333,14 @@ def main(argv=None) -> list[dict]:
         for dtype in ("float32", "float64"):
             run_jaxkin(rows, name, robot, link, targets, q_guess, fk, lo, hi, dtype,
                        "jaxkin solve_ik (defaults)")
+        if args.emitters:
+            from jaxkin import compiled
+
+            compiled.use_options(False)
+            for dtype in ("float32", "float64"):
+                run_jaxkin(rows, name, robot, link, targets, q_guess, fk, lo, hi, dtype,
+                           "jaxkin defaults, XLA default emitters")
+            compiled.use_options(True)
         run_jaxkin(rows, name, robot, link, targets, q_guess, fk, lo, hi, "float64",
                    "jaxkin single seed", q0=q_guess, restarts=1, seed_pool=0,
                    attempt_iters=100)

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.compiled import program
 from jaxkin.ik import gradient as _gradient
 from jaxkin.ik import implicit as _implicit
 from jaxkin.ik import linalg
@@ -390,7 +391,7 @@ def _prepare(robot, target, link, *, q0, active, restarts, method, pos_tol, rot_
     return links[0] if single else links, q0, seed_pool, o, B
 
 
-@functools.partial(jax.jit, static_argnames=("link", "o", "seed_pool"))
+@program(static_argnames=("link", "o", "seed_pool"))
 def _solve_ik(robot, target, weights, q0, key, *, link, o, seed_pool):
     """`solve_ik` after its host-side checks, as one program: the targets' reshape, the seed
     pool, the loop and the result's shapes (one trace and one cached executable per call
@@ -404,7 +405,7 @@ def _solve_ik(robot, target, weights, q0, key, *, link, o, seed_pool):
     return _result(out, batch, single, L, n)
 
 
-@functools.partial(jax.jit, static_argnames=("link", "o", "seed_pool"))
+@program(static_argnames=("link", "o", "seed_pool"))
 def _solve_ik_path(robot, targets, weights, q0, key, *, link, o, seed_pool):
     """`solve_ik_path` after its host-side checks, as one program (see `_solve_ik`)."""
     robot_c, links, single, tgt, w, q0b, batch = P.prepare(robot, targets, link, weights, q0)

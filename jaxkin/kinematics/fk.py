@@ -11,12 +11,12 @@ program (one compilation per robot topology, link set, shape and dtype), and ins
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 
 import jax
 import numpy as np
 
+from jaxkin.compiled import program
 from jaxkin.kinematics import tree
 from jaxkin.kinematics.tree import LEVELS_MIN_JOINTS as LEVELS_MIN_JOINTS
 from jaxkin.kinematics.tree import TRAVERSALS as TRAVERSALS
@@ -26,7 +26,7 @@ from jaxkin.model.stack import over_robots
 __all__ = ["forward_kinematics", "link_pose", "link_poses", "TRAVERSALS", "LEVELS_MIN_JOINTS"]
 
 
-@functools.partial(jax.jit, static_argnames=("links", "traversal", "single"))
+@program(static_argnames=("links", "traversal", "single"))
 def _poses(robot: Robot, q: jax.Array, links: tuple[int, ...], traversal: str,
            single: bool = False) -> jax.Array:
     robot_c, qb, batch = tree.prepare(robot, q)

@@ -48,13 +48,13 @@ dtype and compiles itself like `jaxkin.jacobian`; the pass is the unrolled trave
 from __future__ import annotations
 
 import dataclasses
-import functools
 import warnings
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.compiled import program
 from jaxkin.kinematics import manipulability, tree
 from jaxkin.kinematics.fk import resolve_links
 from jaxkin.model.joints import KINDS, TRACED, params
@@ -266,7 +266,7 @@ def _own_jacobian_dot(robot, own, joint_frame, T, frame, qdot, B, n, dtype):
 # ---- public entry points ------------------------------------------------------------------------
 
 
-@functools.partial(jax.jit, static_argnames=("link", "frame"))
+@program(static_argnames=("link", "frame"))
 def _hessian(robot: Robot, q: jax.Array, link: int, frame: str):
     robot_c, qb, batch = tree.prepare(robot, q)
     L = tree.base_frame_map(robot_c, frame)  # computed on the root, then moved by the base
@@ -276,7 +276,7 @@ def _hessian(robot: Robot, q: jax.Array, link: int, frame: str):
     return J.reshape(*batch, 6, n), H.reshape(*batch, 6, n, n)
 
 
-@functools.partial(jax.jit, static_argnames=("link", "frame"))
+@program(static_argnames=("link", "frame"))
 def _rates(robot: Robot, q: jax.Array, qdot: jax.Array, qddot, link: int, frame: str):
     """(J, J-dot) or, with qddot, the acceleration J qddot + J-dot qdot; broadcast batch."""
     shape = jnp.broadcast_shapes(q.shape, qdot.shape, () if qddot is None else qddot.shape)

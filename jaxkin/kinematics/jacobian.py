@@ -22,12 +22,12 @@ times its multiplier, to its driver's column. Every entry point compiles itself 
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
 
+from jaxkin.compiled import program
 from jaxkin.kinematics import tree
 from jaxkin.kinematics.fk import link_poses, resolve_links
 from jaxkin.kinematics.hessian import jacobian_dot as jacobian_dot  # closed form, H qdot
@@ -39,7 +39,7 @@ __all__ = ["FRAMES", "jacobian", "jacobians", "jacobian_autodiff", "point_jacobi
            "jacobian_dot"]
 
 
-@functools.partial(jax.jit, static_argnames=("links", "frame", "traversal", "single"))
+@program(static_argnames=("links", "frame", "traversal", "single"))
 def _jacobians(robot: Robot, q: jax.Array, links: tuple[int, ...], frame: str,
                traversal: str, single: bool = False) -> jax.Array:
     robot_c, qb, batch = tree.prepare(robot, q)
@@ -135,7 +135,7 @@ def jacobian_autodiff(
     return _jacobian_autodiff(robot, q, idx, frame)
 
 
-@functools.partial(jax.jit, static_argnames=("links", "frame"))
+@program(static_argnames=("links", "frame"))
 def _jacobian_autodiff(robot: Robot, q: jax.Array, links: tuple[int, ...], frame: str):
     robot_c, qb, batch = tree.prepare(robot, q)
 
