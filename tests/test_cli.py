@@ -1,4 +1,4 @@
-"""The command line end to end (one subprocess per subcommand, run side by side) and in-process.
+"""The command line end to end (subprocesses without x64, run side by side) and in-process.
 
 Subprocesses run without x64 (float32, as users get it) and with the compilation cache in a
 temporary directory; their JSON is checked against the library in float64 here, against scipy
@@ -39,26 +39,47 @@ def _same_quat(a, b, atol):
     assert min(np.abs(a - b).max(), np.abs(a + b).max()) < atol, (a, b)
 
 
+# One process runs most commands one after another, each with its own stdout and stderr, so
+# JAX's start-up (about 2 s a process) is paid once instead of per command; the commands that
+# are about processes (the entry point's exit status, the cache's env switch, a warm second
+# run) still start `python -m jaxkin` of their own.
+_DRIVER = r"""
+import contextlib, io, json, sys
+from jaxkin import cli
+
+results = {}
+for name, argv in json.loads(sys.argv[1]).items():
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = cli.main(argv)
+        except SystemExit as e:
+            rc = e.code
+    results[name] = [rc, out.getvalue(), err.getvalue()]
+with open(sys.argv[2], "w") as f:
+    json.dump(results, f)
+"""
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Start every subprocess at once (JAX start-up dominates), then collect them."""
+    """Start the processes at once (JAX start-up dominates), then collect them."""
     tmp = tmp_path_factory.mktemp("cli")
     robot = jaxkin.load_urdf(CONTINUOUS)
     T_ik = np.asarray(jaxkin.link_pose(robot, jnp.asarray(Q_IK), "castor_wheel"))
     target = [float(v) for v in (*T_ik[:3, 3], *_quat_wxyz(T_ik[:3, :3]))]
     ik = ["ik", str(CONTINUOUS), "--link", "castor_wheel", "--target", *map(repr, target),
           "--json"]
-    commands = {
+    commands = {  # in the driver; ik first, so that every program it needs is cached by it
+        "ik": ik,
         "info": ["info", "--json"],
         "fk": ["fk", "panda", "--q", *map(str, Q), "--link", "panda_link8", "--json"],
-        "ik": ik,
         "workspace": ["workspace", "planar_3r", "--samples", "5000", "--voxel-size", "0.25",
                       "--seed", "4", "--out", str(tmp / "map.npz"), "--plot",
                       str(tmp / "map.png"), "--json", "--progress"],
         "demo": ["demo", "panda", "--samples", "256", "--ik-samples", "0", "--json"],
         "bench": ["bench", "planar_3r", "--batch", "64", "256", "--ik-batch", "16",
                   "--repeats", "2", "--json", "--out", str(tmp / "bench.json")],
-        "error": ["fk", str(tmp / "missing.urdf")],
         "error_json": ["fk", str(tmp / "missing.urdf"), "--json"],
     }
     env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
@@ -67,21 +88,24 @@ def runs(tmp_path_factory):
     env.pop("JAXKIN_NO_CACHE", None)
 
     def start(argv, **kw):
-        return subprocess.Popen([sys.executable, "-m", "jaxkin", *argv], cwd=ROOT,
-                                env={**env, **kw}, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+        return subprocess.Popen([sys.executable, *argv], cwd=ROOT, env={**env, **kw},
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
     def finish(p):
         stdout, stderr = p.communicate(timeout=600)
         return p.returncode, stdout, stderr
 
-    procs = {k: start(argv) for k, argv in commands.items()}
-    procs["fk_no_cache"] = start(["fk", "ur5", "--json"], JAXKIN_NO_CACHE="1",
-                                 JAXKIN_CACHE_DIR=str(tmp / "unused"))
+    driver = start(["-c", _DRIVER, json.dumps(commands), str(tmp / "driver.json")])
+    procs = {"error": start(["-m", "jaxkin", "fk", str(tmp / "missing.urdf")]),
+             "fk_no_cache": start(["-m", "jaxkin", "fk", "ur5", "--json"],
+                                  JAXKIN_NO_CACHE="1", JAXKIN_CACHE_DIR=str(tmp / "unused"))}
     out = {k: finish(p) for k, p in procs.items()}
+    rc, _, stderr = finish(driver)
+    assert rc == 0, stderr
+    out.update({k: tuple(v) for k, v in json.loads((tmp / "driver.json").read_text()).items()})
     # The same IK again: every program it needs is in the cache now, so nothing is written.
     before = sorted(os.listdir(tmp / "cache"))
-    out["ik_warm"] = finish(start(ik))
+    out["ik_warm"] = finish(start(["-m", "jaxkin", *ik]))
     out["cache_files"] = (before, sorted(os.listdir(tmp / "cache")))
     return out, tmp, T_ik
 
