@@ -43,7 +43,7 @@ def test_tour_runs():
 _TINY = {
     "workspace": ["--samples", "1500", "--voxel-size", "0.4"],
     "demo": ["--samples", "256", "--ik-samples", "0"],  # its IK: test_cli's bench
-    "bench": ["--batch", "32", "64", "--ik-batch", "0", "--repeats", "1"],
+    "bench": ["--batch", "256", "--ik-batch", "0", "--repeats", "1"],  # demo's batch: shared FK
 }
 
 
