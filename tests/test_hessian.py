@@ -351,10 +351,12 @@ def test_hessian_on_a_base_and_on_a_stack():
     qd = jax.random.normal(jax.random.PRNGKey(2), (2, 7), jnp.float64)
     T_b = jaxkin.se3.exp(jax.random.normal(jax.random.PRNGKey(1), (2, 6), jnp.float64))
     based = robot.with_base(T_b)
-    for frame in ("space", "world_aligned", "body"):
+    frames = ("space", "world_aligned", "body")
+    # jacfwd of the Jacobian in the three frames as one program (one compile, not three).
+    refs = jax.jit(lambda q, T_b: [jax.vmap(jax.jacfwd(lambda qq, T, frame=frame: jaxkin.jacobian(
+        robot.with_base(T), qq, frame=frame)))(q, T_b) for frame in frames])(q, T_b)
+    for frame, ref in zip(frames, refs, strict=True):
         H = jaxkin.hessian(based, q, frame=frame)
-        ref = jax.vmap(jax.jacfwd(lambda qq, T, frame=frame: jaxkin.jacobian(
-            robot.with_base(T), qq, frame=frame)))(q, T_b)
         np.testing.assert_allclose(H, ref, atol=1e-12)
         np.testing.assert_allclose(jaxkin.jacobian_dot(based, q, None, qd, frame=frame),
                                    jnp.einsum("bain,bn->bai", ref, qd), atol=1e-12)
