@@ -31,7 +31,10 @@ def test_target_gradient_matches_finite_differences():
     # Derivative along each body twist direction: d q / d eps at eps = 0.
     jac = jax.jacfwd(lambda e: solve(T_STAR @ jaxkin.se3.exp(e)))(jnp.zeros(6))
     eps = 1e-6
-    plus, minus = jax.vmap(solve)(tangent_targets(eps)), jax.vmap(solve)(tangent_targets(-eps))
+    # One target per call: the single-target program of the FD steps below (robot parameters,
+    # the optax loss) is compiled once for all of them; a vmap over the 6 would be another.
+    plus = jnp.stack([solve(T) for T in tangent_targets(eps)])
+    minus = jnp.stack([solve(T) for T in tangent_targets(-eps)])
     fd = ((plus - minus) / (2 * eps)).T
     np.testing.assert_allclose(np.asarray(jac), np.asarray(fd), atol=2e-6, rtol=1e-5)
     # For a non-redundant arm this is J_b^-1 (the body twist moves the tool).
