@@ -143,12 +143,8 @@ def test_float32_and_batch_shapes():
     assert one.q.shape == (6,) and one.success.shape == ()
 
 
-def test_q0_at_the_solution_returns_it():
-    robot, link, q_true, T = targets("panda", seed=6, n=4)
-    res = jaxkin.solve_ik(robot, T, link, q0=q_true, restarts=1)
-    assert bool(res.success.all())
-    np.testing.assert_array_equal(np.asarray(res.iterations), 0)
-    np.testing.assert_allclose(np.asarray(res.q), q_true, atol=1e-12)
+# test_q0_at_the_solution_returns_it is in test_ik_methods.py, where its solve is the
+# null-space test's plain one (one compiled program for both).
 
 
 def test_bad_input_raises_clear_errors():

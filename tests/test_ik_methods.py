@@ -103,6 +103,16 @@ def test_two_links_with_their_own_targets():
             assert np.linalg.norm(T_pin[:3, 3] - np.asarray(T[i, k])[:3, 3]) < 1e-6
 
 
+def test_q0_at_the_solution_returns_it():
+    """q0 on the solutions: zero iterations, q0 back. The targets and options are those of the
+    null-space test's plain solve below, so both run one compiled program."""
+    robot, link, q_true, T = targets("panda", seed=12, n=8)
+    res = jaxkin.solve_ik(robot, T, link, q0=q_true, restarts=1)
+    assert bool(res.success.all())
+    np.testing.assert_array_equal(np.asarray(res.iterations), 0)
+    np.testing.assert_allclose(np.asarray(res.q), q_true, atol=1e-12)
+
+
 def test_nullspace_centering_keeps_the_task_and_improves_the_secondary():
     robot, link, q_true, T = targets("panda", seed=12, n=8)
     base = jaxkin.solve_ik(robot, T, link, q0=q_true, restarts=1)
