@@ -14,6 +14,34 @@ if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
                                + " --xla_backend_optimization_level=0").strip()
 
+
+def _xla_knows(flag: str) -> bool:
+    """Whether the installed jaxlib's XLA has `flag` (XLA aborts on an unknown XLA_FLAGS name)."""
+    import importlib.util
+    import mmap
+    import pathlib
+
+    spec = importlib.util.find_spec("jaxlib")
+    if spec is None or spec.origin is None:
+        return False
+    for lib in sorted(pathlib.Path(spec.origin).parent.glob("*.so"),
+                      key=lambda p: p.name != "libjax_common.so"):
+        with open(lib, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+            if m.find(flag.encode()) != -1:
+                return True
+    return False
+
+
+# XLA:CPU's newer fusion emitters (MLIR-based, the default in jaxlib 0.10) take about twice
+# as long to compile kinematics programs as the classic LLVM IR emitters: measured on one core
+# (2026-12-22), the first UR5 solve_ik call compiled in 4.7 s with them and 2.3 s without, the
+# L-BFGS one in 12.1 s and 8.3 s. The tests' programs are small, so the emitters' run-time gains
+# do not matter here. Elementwise results may differ in the last bits (another implementation
+# of the same functions); the tolerances are unchanged. Benchmarks never run under it.
+if ("xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "")
+        and _xla_knows("xla_cpu_use_fusion_emitters")):
+    os.environ["XLA_FLAGS"] += " --xla_cpu_use_fusion_emitters=false"
+
 # The CLI turns on JAX's persistent compilation cache in the user's cache directory, and
 # in-process `cli.main` calls would leave it on for the rest of their xdist worker: both
 # workers then read and write one directory at once, and a worker segfaulted in JAX's cache
