@@ -37,7 +37,9 @@ def _xla_knows(flag: str) -> bool:
 # (2026-12-22), the first UR5 solve_ik call compiled in 4.7 s with them and 2.3 s without, the
 # L-BFGS one in 12.1 s and 8.3 s. The tests' programs are small, so the emitters' run-time gains
 # do not matter here. Elementwise results may differ in the last bits (another implementation
-# of the same functions); the tolerances are unchanged. Benchmarks never run under it.
+# of the same functions); the tolerances are unchanged. jaxkin's own top-level programs
+# (jaxkin.compiled) already use the classic emitters; the flag extends that to the programs
+# the tests build themselves (jit/grad/vmap of jaxkin functions). Benchmarks never set it.
 if ("xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", "")
         and _xla_knows("xla_cpu_use_fusion_emitters")):
     os.environ["XLA_FLAGS"] += " --xla_cpu_use_fusion_emitters=false"
