@@ -398,14 +398,12 @@ def test_continuous_angles_wrap_to_minus_pi_exclusive_pi_inclusive():
 
 
 def test_quaternion_matches_scipy_on_every_branch():
-    rng = np.random.default_rng(3)
     Rs = list(Rotation.random(50, random_state=4).as_matrix())
     Rs += [Rotation.from_rotvec(np.pi * a).as_matrix() for a in np.eye(3)]  # w = 0 cases
     for R in Rs + [np.eye(3)]:
         q = cli._quat_wxyz(R)
         assert q[0] >= 0 and abs(np.linalg.norm(q) - 1) < 1e-12
         _same_quat(q, _quat_wxyz(R), 1e-12)
-    del rng
 
 
 def test_progress_shows_with_flag_and_hides_with_quiet(capsys):

@@ -204,17 +204,34 @@ def _arm_hessian(X: jax.Array, M: np.ndarray, frame: str) -> jax.Array:
     With i the column and j the coordinate differentiated (M[i, j]: j above i):
     space ad(J_j) J_i if j < i else 0; body 0 if j < i else ad(J_i) J_j; world-aligned
     [w_j x w_i if j < i else 0; w_min(i,j) x v_max(i,j)] (Haviland & Corke's form).
+
+    Written per twist component, each a (B, n, n) block, stacked once at the end: XLA:CPU
+    runs that form markedly faster than the same products on (B, 3, n, n) slices, whose
+    strided component reads it did not vectorise as well (`benchmarks/bench_hessian.py`).
     """
     zero = jnp.zeros((), X.dtype)
-    Xi, Xj = X[:, :, :, None], X[:, :, None, :]
+    col = [X[:, k, :, None] for k in range(6)]  # column i, (B, n, 1) per component
+    crd = [X[:, k, None, :] for k in range(6)]  # coordinate j, (B, 1, n)
     if frame == "space":
-        return jnp.where(M, _bracket(Xj, Xi), zero)
-    if frame == "body":
-        return jnp.where(M, zero, _bracket(Xi, Xj))
-    w_i, w_j, v_i, v_j = Xi[:, :3], Xj[:, :3], Xi[:, 3:], Xj[:, 3:]
-    ang = jnp.where(M, _cross1(w_j, w_i), zero)
-    lin = jnp.where(M, _cross1(w_j, v_i), _cross1(w_i, v_j))
-    return jnp.concatenate([ang, lin], axis=1)
+        rows = [jnp.where(M, r, zero) for r in _bracket_rows(crd, col)]
+    elif frame == "body":
+        rows = [jnp.where(M, zero, r) for r in _bracket_rows(col, crd)]
+    else:
+        rows = ([jnp.where(M, r, zero) for r in _cross_rows(crd[:3], col[:3])]
+                + [jnp.where(M, a, b) for a, b in zip(_cross_rows(crd[:3], col[3:]),
+                                                      _cross_rows(col[:3], crd[3:]), strict=True)])
+    return jnp.stack(rows, axis=1)
+
+
+def _cross_rows(a, b):
+    """a x b for 3-vectors given as lists of three broadcastable arrays."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _bracket_rows(a, x):
+    """ad(a) x for twists given as lists of six broadcastable arrays [w; v]."""
+    lin = [p + r for p, r in zip(_cross_rows(a[:3], x[3:]), _cross_rows(a[3:], x[:3]), strict=True)]
+    return _cross_rows(a[:3], x[:3]) + lin
 
 
 def _hessian_correction(J: jax.Array, frame: str):
