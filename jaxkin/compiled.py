@@ -7,10 +7,12 @@ only on a top-level jit). If the installed XLA does not know an option, the firs
 with a warning and every call from then on uses the plain jit.
 
 `OPTIONS` turns off XLA:CPU's fusion emitters (the default in current jaxlibs) for the
-program, so it is compiled by the classic loop emitters: for the batched IK loop of
-`solve_ik` that compiled in about 60% of the time and ran faster, with the same answers to
-rounding (`benchmarks/bench_ik.py --emitters` times both in one run). The option names an
-XLA:CPU code path and changes nothing on other backends.
+program, so it is compiled by the classic loop emitters: measured on two 2-core machines,
+the batched IK loop of `solve_ik` compiled in 55-85% of the time with them, ran as fast
+within the machines' noise, and gave the same answers to rounding; the kinematics kernels
+compiled in about half the time and ran as fast or faster (`benchmarks/bench_ik.py
+--emitters` times both in one run). The option names an XLA:CPU code path and changes
+nothing on other backends.
 """
 
 from __future__ import annotations
