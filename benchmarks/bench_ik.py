@@ -10,7 +10,9 @@ position < 1e-6 m, rotation < 1e-5 rad and q within limits; loose: 1e-4 m / 1e-3
 
 Reported per solver: success (strict, strict-within-limits, loose), whole-batch wall time,
 median/p95 time per target (the batch time divided evenly for batched solvers), and compile
-time apart. "single seed" rows are TRAC-IK-style: one guess per target, no restarts.
+time apart. "single seed" rows are TRAC-IK-style: one guess per target, no restarts. A line
+per robot gives jaxkin's per-target latency at B = 1 (float32 defaults, 63 targets solved one
+call each, after the single-target program's first call, which is reported apart).
 
     python benchmarks/bench_ik.py            # full protocol (a few minutes with peers)
     python benchmarks/bench_ik.py --quick    # 128 targets, jaxkin and roboticstoolbox only
@@ -189,6 +191,30 @@ def run_jaxkin(rows, name, robot, link, targets, q_guess, fk, lo, hi, dtype, lab
     rows.append(row)
 
 
+def run_latency(name, robot, link, targets, dtype, count=64):
+    """Per-target latency of `solve_ik` defaults at B = 1 (one target per call, after the
+    single-target program's compile), printed as one line."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin
+
+    r = robot.astype(dtype)
+    T = jnp.asarray(targets[:count], dtype)
+    t0 = time.perf_counter()
+    jax.block_until_ready(jaxkin.solve_ik(r, T[0], link))
+    first = time.perf_counter() - t0
+    times, ok = [], 0
+    for i in range(1, len(T)):
+        t0 = time.perf_counter()
+        res = jax.block_until_ready(jaxkin.solve_ik(r, T[i], link))
+        times.append(time.perf_counter() - t0)
+        ok += bool(res.success)
+    print(f"{name}: B=1 latency, jaxkin solve_ik defaults, {jnp.dtype(dtype)}: median "
+          f"{1e3 * np.median(times):.2f} ms, p95 {1e3 * np.percentile(times, 95):.2f} ms over "
+          f"{len(times)} targets ({ok} reported solved); first call {first:.1f} s")
+
+
 def run_rtb(rows, name, q_true, q_guess, restarts):
     import roboticstoolbox as rtb
 
@@ -333,6 +359,7 @@ def main(argv=None) -> list[dict]:
         for dtype in ("float32", "float64"):
             run_jaxkin(rows, name, robot, link, targets, q_guess, fk, lo, hi, dtype,
                        "jaxkin solve_ik (defaults)")
+        run_latency(name, robot, link, targets, "float32")
         if args.emitters:
             from jaxkin import compiled
 

@@ -64,6 +64,24 @@ def test_gradient_method_trades_pose_against_a_user_cost():
     assert float(jnp.mean(c_res)) < float(jnp.mean(c_plain))
 
 
+def test_gradient_method_out_of_iterations_returns_its_best_feasible_iterate():
+    """From feasible starts, a cost that keeps the optimiser moving at max_iters: each
+    element returns an iterate within the tolerances, no costlier than its start."""
+    robot, link, q_true, T = targets("panda", seed=9, n=8)
+    q_ref = jnp.asarray(robot.lower)
+
+    def cost(robot_, q):
+        return 1e-2 * jnp.sum((q - q_ref) ** 2)
+
+    res = jaxkin.solve_ik(robot, T, link, method="gradient", cost=cost, q0=q_true, restarts=1,
+                          pos_tol=1e-4, rot_tol=1e-3, max_iters=3)
+    assert bool(res.success.all())
+    assert_successes_verified("panda", link, res, T, 1e-4, 1e-3)
+    c0 = jax.vmap(lambda q: cost(robot, q))(jnp.asarray(q_true))
+    c1 = jax.vmap(lambda q: cost(robot, q))(res.q)
+    assert bool(jnp.all(c1 <= c0 + 1e-12))
+
+
 def test_position_only_and_free_tool_rotation_weights():
     robot, link, q_true, T = targets("panda", seed=10, n=8)
     # Position only: keep the positions, scramble the orientations.

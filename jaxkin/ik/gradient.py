@@ -7,7 +7,9 @@ centring, a learned prior...). The optimiser state is per element (the optax `in
 optimisers that normalise by a global norm. After every update q is projected onto the limits
 (`optax.projections.projection_box`; continuous joints wrap). Elements freeze once the pose
 meets the tolerance and their step is below `pos_tol`; the loop stops when all are frozen or
-after `max_iters`.
+after `max_iters`. An element still moving at `max_iters` (a cost whose pull the line search
+keeps trading against the pose) returns the iterate of lowest objective among those that met
+the tolerance, if any did, so that a feasible start is never returned worse than it was.
 
 First-order methods need hundreds of iterations where Levenberg-Marquardt needs ten: use
 method="lm" for pure pose targets and this method when the cost matters.
@@ -83,12 +85,15 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
         return jnp.all((pos <= pos_tol) & (rot <= rot_tol), axis=-1)
 
     def cond(s):
-        it, _, _, done, _ = s
+        it, _, _, done, _, _ = s
         return (it < max_iters) & ~jnp.all(done)
 
     def body(s):
-        it, q, st, done, iters = s
+        it, q, st, done, iters, (q_ok, v_ok) = s
         v, g = value_and_grad(q, target)
+        ok = converged(q)
+        better = ok & (v < v_ok)
+        q_ok, v_ok = jnp.where(better[:, None], q, q_ok), jnp.where(better, v, v_ok)
         g = jnp.nan_to_num(g)
         if mask is not None:
             g = jnp.where(jnp.asarray(mask), g, 0.0)
@@ -99,21 +104,24 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
         if mask is not None:
             q_new = jnp.where(jnp.asarray(mask), q_new, q)
         small = jnp.max(jnp.abs(q_new - q), axis=-1) < pos_tol
-        stop = converged(q) & (small | (cost is None))
+        stop = ok & (small | (cost is None))
         frozen = done | stop
         q = jnp.where(frozen[:, None], q, q_new)
         st = jax.tree_util.tree_map(
             lambda a, b: jnp.where(frozen.reshape((N,) + (1,) * (a.ndim - 1)), a, b), st,
             st_new)
-        return it + 1, q, st, frozen, jnp.where(frozen, iters, iters + 1)
+        return it + 1, q, st, frozen, jnp.where(frozen, iters, iters + 1), (q_ok, v_ok)
 
     q_start = P.project(q_init, lo, hi, wrap)
     if mask is not None:
         q_start = jnp.where(jnp.asarray(mask), q_start, q_init)
+    best = (q_start, jnp.full((N,), jnp.inf, q_start.dtype))
     init = (jnp.zeros((), jnp.int32), q_start, state0,
-            jnp.zeros((N,), bool), jnp.zeros((N,), jnp.int32))
-    _, q, _, _, iters = jax.lax.while_loop(cond, body, init)
-    return q, iters
+            jnp.zeros((N,), bool), jnp.zeros((N,), jnp.int32), best)
+    _, q, _, done, iters, (q_ok, v_ok) = jax.lax.while_loop(cond, body, init)
+    # An element that ran out of iterations returns its lowest-objective iterate within the
+    # tolerances if it visited one (q_init itself, say), not the last iterate.
+    return jnp.where((~done & jnp.isfinite(v_ok))[:, None], q_ok, q), iters
 
 
 def _standard_promotion(fn):

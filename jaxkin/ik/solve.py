@@ -86,6 +86,17 @@ def _secondary(nullspace, robot: Robot, links):
 SEED_RHO = 0.1
 # Re-seed candidates kept per seed, beyond which re-seeds are uniform samples.
 SEED_SPARES = 4
+# A batch of B targets draws min(seed_pool, max(SEED_POOL_MIN, SEED_POOL_PER_TARGET * B))
+# pool samples: the pool's FK is paid once per call, and at B = 1 the default 2,048 samples
+# cost about a third of the solve (Panda, 4.5 ms -> 2.9 ms with 256, every one of 64 random
+# targets solved either way), while from B = 1,024 up the full pool is used.
+SEED_POOL_MIN = 256
+SEED_POOL_PER_TARGET = 2
+
+
+def pool_size(seed_pool: int, batch: int) -> int:
+    """Pool samples a batch of `batch` targets draws for `seed_pool` (see SEED_POOL_MIN)."""
+    return min(seed_pool, max(SEED_POOL_MIN, SEED_POOL_PER_TARGET * batch))
 
 
 def _pose_features(T: jax.Array, weights: jax.Array) -> jax.Array:
@@ -388,7 +399,7 @@ def _prepare(robot, target, link, *, q0, active, restarts, method, pos_tol, rot_
                  max_iters=max_iters, attempt_iters=attempt_iters, nullspace=nullspace,
                  nullspace_gain=nullspace_gain, cost=cost, optimizer=optimizer,
                  has_q0=q0 is not None, mask=mask)
-    return links[0] if single else links, q0, seed_pool, o, B
+    return links[0] if single else links, q0, pool_size(seed_pool, B), o, B
 
 
 @program(static_argnames=("link", "o", "seed_pool"))
@@ -549,7 +560,8 @@ def solve_ik(
             `optax.lbfgs()`, L-BFGS with a zoom line search).
         seed_pool: size (>= 0) of the pool of uniform samples (drawn from `key`) whose FK
             poses are matched to each target to choose its seeds and re-seeds, nearest first;
-            0 seeds with plain uniform samples.
+            0 seeds with plain uniform samples. A batch of B targets draws
+            min(seed_pool, max(256, 2 B)) of them (the pool's FK is paid once per call).
     Returns:
         IKResult; see its docstring. Never NaN; unreachable and singular targets return
         success False with the best residual found, and `status` says why
