@@ -308,19 +308,32 @@ def test_overlays(viewer, browser):
     viewer.set_collision_spheres(None)
 
 
-def test_cli_view_serves_the_page_until_interrupted(urdf_path, capsys):
+def test_cli_view_serves_the_page_until_interrupted(urdf_path, capsys, monkeypatch):
     """`jaxkin view FILE --json` prints its URL, serves the page and returns 0 on Ctrl-C.
 
     In this process (the robot and its programs are the ones compiled above): a helper thread
-    checks the page and then sends SIGINT to the main thread, as Ctrl-C does.
+    checks the page, waits until `view` is in its serving loop (the page is served while the
+    Viewer is still being built, and a Ctrl-C then is not this test's case), and then sends
+    SIGINT to the main thread, as Ctrl-C does.
     """
+    import types
+
     from jaxkin import cli
+    from jaxkin import viewer as viewer_module
 
     if threading.current_thread() is not threading.main_thread():
         pytest.skip("Ctrl-C (SIGINT) reaches only the main thread, and this test runs in another")
     port = _free_port()
     main = threading.main_thread().ident
     seen = {}
+    serving = threading.Event()
+
+    def sleep(seconds):  # the serving loop's sleep, which says it was reached
+        serving.set()
+        time.sleep(seconds)
+
+    clock = {k: getattr(time, k) for k in dir(time) if not k.startswith("_")}
+    monkeypatch.setattr(viewer_module, "time", types.SimpleNamespace(**{**clock, "sleep": sleep}))
 
     def client():
         deadline = time.monotonic() + 60
@@ -330,6 +343,7 @@ def test_cli_view_serves_the_page_until_interrupted(urdf_path, capsys):
                     seen["page"] = r.read().decode()
             except OSError:
                 time.sleep(0.2)
+        serving.wait(max(1.0, deadline - time.monotonic()))
         signal.pthread_kill(main, signal.SIGINT)
 
     helper = threading.Thread(target=client, daemon=True)
