@@ -8,7 +8,7 @@ with a warning and every call from then on uses the plain jit.
 
 `OPTIONS` turns off XLA:CPU's fusion emitters (the default in current jaxlibs) for the
 program, so it is compiled by the classic loop emitters: measured on two 2-core machines,
-the batched IK loop of `solve_ik` compiled in 55-85% of the time with them, ran as fast
+the batched IK loop of `solve_ik` compiled in 50-90% of the time with them, ran as fast
 within the machines' noise, and gave the same answers to rounding; the kinematics kernels
 compiled in about half the time and ran as fast or faster (`benchmarks/bench_ik.py
 --emitters` times both in one run). The option names an XLA:CPU code path and changes
