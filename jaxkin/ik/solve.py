@@ -87,9 +87,9 @@ SEED_RHO = 0.1
 # Re-seed candidates kept per seed, beyond which re-seeds are uniform samples.
 SEED_SPARES = 4
 # A batch of B targets draws min(seed_pool, max(SEED_POOL_MIN, SEED_POOL_PER_TARGET * B))
-# pool samples: the pool's FK is paid once per call, and at B = 1 the default 2,048 samples
-# cost about a third of the solve (Panda, 4.5 ms -> 2.9 ms with 256, every one of 64 random
-# targets solved either way), while from B = 1,024 up the full pool is used.
+# pool samples: the pool's FK is paid once per call whatever B, so a small batch takes a
+# smaller pool (at B = 1 the full default pool was a large part of the solve), and from
+# B = 1,024 up the full pool is used.
 SEED_POOL_MIN = 256
 SEED_POOL_PER_TARGET = 2
 

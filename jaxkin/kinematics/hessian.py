@@ -57,6 +57,7 @@ import numpy as np
 from jaxkin.compiled import program
 from jaxkin.kinematics import manipulability, tree
 from jaxkin.kinematics.fk import resolve_links
+from jaxkin.lie import components as C
 from jaxkin.model.joints import KINDS, TRACED, params
 from jaxkin.model.robot import Robot
 from jaxkin.model.stack import over_robots
@@ -70,15 +71,22 @@ __all__ = ["hessian", "jacobian_and_hessian", "jacobian_dot", "link_acceleration
 
 def _cross1(a: jax.Array, b: jax.Array) -> jax.Array:
     """a x b along axis 1 (broadcasting over the others)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+    return jnp.stack(C.cross(_rows(a, 3), _rows(b, 3)), axis=1)
 
 
 def _bracket(A: jax.Array, X: jax.Array) -> jax.Array:
     """ad(A) X = [w_A x w_X; w_A x v_X + v_A x w_X] for twists on axis 1 (broadcasting)."""
-    wa, va, wx, vx = A[:, :3], A[:, 3:], X[:, :3], X[:, 3:]
-    return jnp.concatenate([_cross1(wa, wx), _cross1(wa, vx) + _cross1(va, wx)], axis=1)
+    return jnp.stack(_bracket_rows(_rows(A, 6), _rows(X, 6)), axis=1)
+
+
+def _rows(x: jax.Array, k: int) -> list:
+    """The first k entries of axis 1 as a list of arrays (the component form of `C`)."""
+    return [x[:, i] for i in range(k)]
+
+
+def _bracket_rows(a, x) -> list:
+    """ad(a) x for twists given as lists of six broadcastable arrays [w; v]."""
+    return [*C.cross(a[:3], x[:3]), *C.vadd(C.cross(a[:3], x[3:]), C.cross(a[3:], x[:3]))]
 
 
 def bracket_pairs(A: jax.Array, X: jax.Array) -> jax.Array:
@@ -217,21 +225,10 @@ def _arm_hessian(X: jax.Array, M: np.ndarray, frame: str) -> jax.Array:
     elif frame == "body":
         rows = [jnp.where(M, zero, r) for r in _bracket_rows(col, crd)]
     else:
-        rows = ([jnp.where(M, r, zero) for r in _cross_rows(crd[:3], col[:3])]
-                + [jnp.where(M, a, b) for a, b in zip(_cross_rows(crd[:3], col[3:]),
-                                                      _cross_rows(col[:3], crd[3:]), strict=True)])
+        rows = ([jnp.where(M, r, zero) for r in C.cross(crd[:3], col[:3])]
+                + [jnp.where(M, a, b) for a, b in zip(C.cross(crd[:3], col[3:]),
+                                                      C.cross(col[:3], crd[3:]), strict=True)])
     return jnp.stack(rows, axis=1)
-
-
-def _cross_rows(a, b):
-    """a x b for 3-vectors given as lists of three broadcastable arrays."""
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def _bracket_rows(a, x):
-    """ad(a) x for twists given as lists of six broadcastable arrays [w; v]."""
-    lin = [p + r for p, r in zip(_cross_rows(a[:3], x[3:]), _cross_rows(a[3:], x[:3]), strict=True)]
-    return _cross_rows(a[:3], x[:3]) + lin
 
 
 def _hessian_correction(J: jax.Array, frame: str):

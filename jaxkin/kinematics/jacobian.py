@@ -32,6 +32,7 @@ from jaxkin.kinematics import tree
 from jaxkin.kinematics.fk import link_poses, resolve_links
 from jaxkin.kinematics.hessian import jacobian_dot as jacobian_dot  # closed form, H qdot
 from jaxkin.kinematics.tree import FRAMES as FRAMES
+from jaxkin.lie import components as C
 from jaxkin.model.robot import Robot
 from jaxkin.model.stack import over_robots
 
@@ -158,9 +159,7 @@ def _jacobian_autodiff(robot: Robot, q: jax.Array, links: tuple[int, ...], frame
 
     w = jnp.stack([row_dot(2, 1), row_dot(0, 2), row_dot(1, 0)], axis=-2)  # (B, 3, n)
     pt = jnp.swapaxes(jnp.broadcast_to(p, dp.shape), -1, -2)  # (B, 3, n)
-    w_x_p = jnp.stack([w[:, 1] * pt[:, 2] - w[:, 2] * pt[:, 1],
-                       w[:, 2] * pt[:, 0] - w[:, 0] * pt[:, 2],
-                       w[:, 0] * pt[:, 1] - w[:, 1] * pt[:, 0]], axis=-2)
+    w_x_p = jnp.stack(C.cross([w[:, k] for k in range(3)], [pt[:, k] for k in range(3)]), axis=-2)
     v = jnp.swapaxes(dp, -1, -2) - w_x_p
     J = tree.change_frame(jnp.concatenate([w, v], axis=-2), T, frame)
     return J.reshape(*batch, 6, n)
