@@ -304,6 +304,79 @@ def test_panda_world_distances_match_coal(panda):
             assert got == pytest.approx(want, abs=1e-9), (name, m)
 
 
+BOX_ARM = """<robot name="box_arm">
+  <link name="base"><collision><origin xyz="0 0 0.05"/><geometry><box size="0.3 0.2 0.1"/>
+    </geometry></collision></link>
+  <link name="upper">
+    <collision><origin xyz="0.2 0 0" rpy="0.3 0.1 0"/><geometry><box size="0.4 0.08 0.06"/>
+      </geometry></collision>
+    <collision><origin xyz="0.2 0.05 0" rpy="0 1.5708 0"/><geometry>
+      <cylinder radius="0.03" length="0.3"/></geometry></collision></link>
+  <link name="fore">
+    <collision><origin xyz="0.15 0 0" rpy="0 0 0.4"/><geometry><box size="0.3 0.05 0.05"/>
+      </geometry></collision>
+    <collision><origin xyz="0.3 0 0"/><geometry><sphere radius="0.04"/></geometry></collision>
+  </link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="upper"/>
+    <origin xyz="0 0 0.12" rpy="0.2 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="upper"/><child link="fore"/>
+    <origin xyz="0.4 0 0"/><axis xyz="0 0.6 0.8"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+</robot>"""
+
+
+def test_box_robot_against_coal(tmp_path):
+    """Robot-side boxes (box-box, capsule-box and sphere-box self pairs; boxes and capsules
+    against box, capsule and half-space obstacles) equal coal's distances where the shapes are
+    apart and share its sign where they overlap, at random configurations placed by Pinocchio."""
+    pin = pytest.importorskip("pinocchio")
+    urdf = tmp_path / "box_arm.urdf"
+    urdf.write_text(BOX_ARM)
+    robot = jaxkin.load_urdf(urdf, dtype=jnp.float64)
+    geom = C.from_urdf(robot, urdf).with_pairs([("base", "upper"), ("base", "fore"),
+                                                ("upper", "fore")])
+    assert len(geom.box_link) == 3 and len(geom.capsule_link) == 1
+    T_box = _pose(Rot.from_euler("xyz", [0.4, 0.2, -0.3]).as_matrix(), [0.35, 0.1, 0.3])
+    obs = C.obstacles(boxes=([T_box], [[0.08, 0.1, 0.05]]),
+                      capsules=([[0.1, -0.3, 0.2]], [[0.3, 0.3, 0.4]], [0.04]),
+                      halfspaces=([[0.0, 0.0, 1.0]], [0.02]), dtype=jnp.float64)
+    axis = np.array([0.2, 0.6, 0.2]) / np.linalg.norm([0.2, 0.6, 0.2])
+    cap_T = _pose(Rot.align_vectors([axis], [[0, 0, 1]])[0].as_matrix(), [0.2, 0.0, 0.3])
+    obstacles = [(coal.Capsule(0.04, float(np.linalg.norm([0.2, 0.6, 0.2]))), cap_T),
+                 (coal.Box(0.16, 0.2, 0.1), T_box),
+                 (coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.02), np.eye(4))]
+    model = pin.buildModelFromUrdf(str(urdf))
+    gm = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.COLLISION)
+    rng = np.random.default_rng(3)
+    qs = rng.uniform(-2.5, 2.5, size=(6, 2))
+    fn = jax.jit(lambda q: (C.self_distances(robot, geom, q),
+                            C.world_distances(robot, geom, q, obs)))
+    d_self, d_world = map(np.asarray, fn(jnp.asarray(qs)))
+    links, plinks = C.self_pair_links(geom), geom.primitive_links
+
+    def check(got, want, what):
+        if want > 1e-9:
+            assert got == pytest.approx(want, abs=1e-9), what
+        else:
+            assert got <= 1e-9, what
+
+    for q, ds, dw in zip(qs, d_self, d_world, strict=True):
+        objs = _coal_objects(pin, model, gm, q)
+        for i, j in sorted(set(links)):
+            ni, nj = geom.link_names[i], geom.link_names[j]
+            want = min(_coal_distance(s1, T1, s2, T2) for l1, s1, T1 in objs if l1 == ni
+                       for l2, s2, T2 in objs if l2 == nj)
+            check(min(x for x, p in zip(ds, links, strict=True) if p == (i, j)), want,
+                  (ni, nj))
+        for link in set(plinks):
+            name = geom.link_names[link]
+            for m, (s2, T2) in enumerate(obstacles):
+                want = min(_coal_distance(s1, T1, s2, T2) for l1, s1, T1 in objs if l1 == name)
+                got = min(dw[k, m] for k in range(len(plinks)) if plinks[k] == link)
+                check(got, want, (name, m))
+
+
 @needs_erd
 def test_panda_pairs_cost_and_collision(panda):
     """Pair lists (SRDF, pruning), in_collision against the distances, a smooth cost with

@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.collision import kernels as K
 from jaxkin.lie._numerics import safe_norm
 
 __all__ = [
@@ -52,26 +53,19 @@ __all__ = [
 ]
 
 
-def _dot(a: jax.Array, b: jax.Array) -> jax.Array:
-    return jnp.sum(a * b, axis=-1)
+def _vec(x: jax.Array):
+    """(..., 3) array -> component vector of (...) arrays."""
+    return x[..., 0], x[..., 1], x[..., 2]
 
 
-def _div(num: jax.Array, den: jax.Array, ok: jax.Array) -> jax.Array:
-    """num / den where `ok`, else 0, with finite gradients on both branches."""
-    return jnp.where(ok, num / jnp.where(ok, den, jnp.ones_like(den)), jnp.zeros_like(num))
-
-
-def _tiny(x: jax.Array) -> float:
-    """Threshold on squared lengths below which a segment or an axis counts as degenerate."""
-    return float(jnp.finfo(x.dtype).eps)
+def _mat(R: jax.Array):
+    """(..., 3, 3) array -> component matrix (rows)."""
+    return tuple(_vec(R[..., i, :]) for i in range(3))
 
 
 def _point_segment(p: jax.Array, a: jax.Array, b: jax.Array) -> jax.Array:
     """Closest point to p on segment ab (a itself when a == b)."""
-    d = b - a
-    dd = _dot(d, d)
-    t = jnp.clip(_div(_dot(p - a, d), dd, dd > 0), 0.0, 1.0)
-    return a + t[..., None] * d
+    return jnp.stack(K.point_segment(_vec(p), _vec(a), _vec(b)), axis=-1)
 
 
 def segment_segment_points(a1, b1, a2, b2) -> tuple[jax.Array, jax.Array]:
@@ -80,56 +74,33 @@ def segment_segment_points(a1, b1, a2, b2) -> tuple[jax.Array, jax.Array]:
     Zero-length segments are points; parallel segments take p1 at the end a1 side of the
     overlap. All inputs (..., 3), broadcast; returns two (..., 3) arrays.
     """
-    d1, d2, r = b1 - a1, b2 - a2, a1 - a2
-    a, e, f = _dot(d1, d1), _dot(d2, d2), _dot(d2, r)
-    c, bb = _dot(d1, r), _dot(d1, d2)
-    tiny = _tiny(a)
-    ok1, ok2 = a > 0, e > 0
-    denom = a * e - bb * bb
-    general = denom > tiny * a * e
-    s = jnp.where(general, jnp.clip(_div(bb * f - c * e, denom, general), 0.0, 1.0), 0.0)
-    # With s fixed, t = (b s + f) / e, then clamp t and recompute s.
-    t = _div(bb * s + f, e, ok2)
-    s_low = jnp.clip(_div(-c, a, ok1), 0.0, 1.0)
-    s_high = jnp.clip(_div(bb - c, a, ok1), 0.0, 1.0)
-    s = jnp.where(t < 0, s_low, jnp.where(t > 1, s_high, s))
-    t = jnp.clip(t, 0.0, 1.0)
-    # Degenerate first segment: s = 0 and t from the point a1 onto the second segment.
-    t_pt = jnp.clip(_div(f, e, ok2), 0.0, 1.0)
-    s = jnp.where(ok1, s, 0.0)
-    t = jnp.where(ok1, jnp.where(ok2, t, 0.0), t_pt)
-    s = jnp.where(ok1 & ~ok2, s_low, s)
-    return a1 + s[..., None] * d1, a2 + t[..., None] * d2
+    p1, p2 = K.segment_segment_points(_vec(a1), _vec(b1), _vec(a2), _vec(b2))
+    return jnp.stack(p1, axis=-1), jnp.stack(p2, axis=-1)
 
 
 def point_box(p: jax.Array, R: jax.Array, c: jax.Array, h: jax.Array) -> jax.Array:
     """Signed distance from points p (..., 3) to boxes (R (..., 3, 3), c (..., 3), h (..., 3))."""
-    local = jnp.einsum("...ji,...j->...i", R, p - c)
-    q = jnp.abs(local) - h
-    outside = safe_norm(jnp.maximum(q, 0.0))
-    inside = jnp.minimum(jnp.max(q, axis=-1), 0.0)
-    return outside + inside
+    return K.point_box(_vec(p), _mat(R), _vec(c), _vec(h))
 
 
 def sphere_sphere(c1, r1, c2, r2) -> jax.Array:
     """|c1 - c2| - r1 - r2."""
-    return safe_norm(c1 - c2) - r1 - r2
+    return K.sphere_sphere(_vec(c1), r1, _vec(c2), r2)
 
 
 def sphere_capsule(c, r, a, b, rc) -> jax.Array:
     """Distance from the centre to the capsule's segment, minus both radii."""
-    return safe_norm(c - _point_segment(c, a, b)) - r - rc
+    return K.sphere_capsule(_vec(c), r, _vec(a), _vec(b), rc)
 
 
 def sphere_box(c, r, R, cb, h) -> jax.Array:
     """Box signed distance of the centre minus the radius (exact, also when inside)."""
-    return point_box(c, R, cb, h) - r
+    return K.sphere_box(_vec(c), r, _mat(R), _vec(cb), _vec(h))
 
 
 def capsule_capsule(a1, b1, r1, a2, b2, r2) -> jax.Array:
     """Segment distance minus both radii."""
-    p1, p2 = segment_segment_points(a1, b1, a2, b2)
-    return safe_norm(p1 - p2) - r1 - r2
+    return K.capsule_capsule(_vec(a1), _vec(b1), r1, _vec(a2), _vec(b2), r2)
 
 
 _SIGNS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))  # (8, 3) box corners
@@ -152,7 +123,7 @@ def _axis_gaps(axes, ok, centre_gap, radius_a, radius_b) -> jax.Array:
 def _unit_axes(v: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Normalised candidate axes (..., k, 3) and their validity mask (..., k)."""
     sq = jnp.sum(v * v, axis=-1)
-    ok = sq > _tiny(v)
+    ok = sq > float(jnp.finfo(v.dtype).eps)
     n = jnp.sqrt(jnp.where(ok, sq, jnp.ones_like(sq)))
     return jnp.where(ok[..., None], v / n[..., None], jnp.zeros_like(v)), ok
 
@@ -215,12 +186,12 @@ def box_box(R1, c1, h1, R2, c2, h2) -> jax.Array:
 
 
 def sphere_halfspace(c, r, n, d) -> jax.Array:
-    return _dot(n, c) - d - r
+    return K.sphere_halfspace(_vec(c), r, _vec(n), d)
 
 
 def capsule_halfspace(a, b, r, n, d) -> jax.Array:
-    return jnp.minimum(_dot(n, a), _dot(n, b)) - d - r
+    return K.capsule_halfspace(_vec(a), _vec(b), r, _vec(n), d)
 
 
 def box_halfspace(R, c, h, n, d) -> jax.Array:
-    return _dot(n, c) - d - jnp.sum(jnp.abs(jnp.einsum("...j,...ji->...i", n, R)) * h, -1)
+    return K.box_halfspace(_mat(R), _vec(c), _vec(h), _vec(n), d)

@@ -6,10 +6,14 @@
     collision.in_collision(robot, geom, q, obstacles)               # (...,) bool
     collision.collision_cost(robot, geom, q, obstacles, margin=0.02)  # (...,) smooth
 
-One all-link FK per configuration, then every primitive's world placement in one gather per
-kind. Self-collision pairs are a static list grouped by kind pair (sphere-sphere, ...,
-box-box): each group is one vectorised kernel over gathered index arrays, so the compiled
-program has at most six distance kernels whatever the number of pairs.
+One FK of the links that carry geometry per configuration, then every primitive's world
+placement, kept batch-last: each coordinate of each primitive is a contiguous row over the
+configurations ((3, N, B) points), so the distance kernels (`jaxkin.collision.kernels`) are
+elementwise multiply-adds vectorised over the batch, not over a trailing axis of length 3.
+Self-collision pairs are a static list grouped by kind pair (sphere-sphere, ..., box-box): each
+group is one vectorised kernel over rows gathered at static indices, so the compiled program
+has at most six distance kernels whatever the number of pairs. Minima and costs reduce over
+the leading (pair) axis; only the functions that return distances move the batch to the front.
 """
 
 from __future__ import annotations
@@ -23,8 +27,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin.collision import distance as D
+from jaxkin.collision import kernels as K
 from jaxkin.collision.geometry import KINDS, Geometry
-from jaxkin.kinematics.fk import forward_kinematics
+from jaxkin.kinematics import tree
 from jaxkin.model import cspace
 from jaxkin.model.robot import Robot
 
@@ -46,43 +51,109 @@ class Placed(NamedTuple):
     box_h: jax.Array  # (Nb, 3)
 
 
-def _apply(T: jax.Array, p: jax.Array) -> jax.Array:
-    return jnp.einsum("...ij,...j->...i", T[..., :3, :3], p) + T[..., :3, 3]
+class _Columns(NamedTuple):
+    """The same placements batch-last: (3, N, B) points, (3, 3, N, B) rotations, for a batch
+    of B = prod(batch) configurations. Every component is then a contiguous (N, B) block."""
+
+    sphere_c: jax.Array
+    sphere_r: jax.Array
+    capsule_a: jax.Array
+    capsule_b: jax.Array
+    capsule_r: jax.Array
+    box_R: jax.Array
+    box_c: jax.Array
+    box_h: jax.Array
+    batch: tuple[int, ...]
+
+
+def _columns(robot: Robot, geom: Geometry, q: jax.Array) -> _Columns:
+    """Placements of every primitive, batch-last, from one FK of the links with geometry."""
+    geom.check(robot)
+    robot, qf, batch = tree.prepare(robot, q)
+    g = geom.astype(qf.dtype)
+    links = geom.links
+    column = {link: k for k, link in enumerate(links)}
+    if links:
+        T = jnp.transpose(tree.transforms(robot, qf, links, rows=3), (2, 3, 1, 0))  # (3,4,L,B)
+    else:
+        T = jnp.zeros((3, 4, 0, qf.shape[0]), qf.dtype)
+
+    def frames(link_of):  # (3, 4, N, B) poses of the links the primitives ride on
+        return T[:, :, np.asarray([column[i] for i in link_of], np.int64)]
+
+    def apply(Tl, p):  # points p (N, 3) in link frames -> (3, N, B)
+        return jnp.stack([sum(Tl[k, j] * p[:, j, None] for j in range(3)) + Tl[k, 3]
+                          for k in range(3)])
+
+    Ts, Tc, Tb = frames(geom.sphere_link), frames(geom.capsule_link), frames(geom.box_link)
+    Rb = g.box_pose[:, :3, :3]
+    box_R = jnp.stack([jnp.stack([sum(Tb[i, j] * Rb[:, j, k, None] for j in range(3))
+                                  for k in range(3)]) for i in range(3)])
+    return _Columns(apply(Ts, g.sphere_center), g.sphere_radius, apply(Tc, g.capsule_a),
+                    apply(Tc, g.capsule_b), g.capsule_radius, box_R,
+                    apply(Tb, g.box_pose[:, :3, 3]), g.box_half, batch)
 
 
 def placed(robot: Robot, geom: Geometry, q: jax.Array) -> Placed:
     """World placements of all primitives: (..., N_kind, 3) points, rotations for boxes."""
-    geom.check(robot)
-    q = robot.check_q(q)
-    g = geom.astype(q.dtype)
-    Ts = forward_kinematics(robot.astype(q.dtype), q)
-    take = lambda idx: Ts[..., np.asarray(idx, np.int64), :, :]  # noqa: E731
-    Ts_s, Ts_c, Ts_b = take(geom.sphere_link), take(geom.capsule_link), take(geom.box_link)
-    T_box = jnp.einsum("...ij,...jk->...ik", Ts_b, g.box_pose)
-    return Placed(_apply(Ts_s, g.sphere_center), g.sphere_radius, _apply(Ts_c, g.capsule_a),
-                  _apply(Ts_c, g.capsule_b), g.capsule_radius, T_box[..., :3, :3],
-                  T_box[..., :3, 3], g.box_half)
+    P = _columns(robot, geom, q)
+
+    def public(x):  # (..., N, B) batch-last -> (*batch, N, ...)
+        x = jnp.transpose(x, (x.ndim - 1, x.ndim - 2, *range(x.ndim - 2)))  # (B, N, ...)
+        return x.reshape(*P.batch, *x.shape[1:])
+
+    return Placed(public(P.sphere_c), P.sphere_r, public(P.capsule_a), public(P.capsule_b),
+                  P.capsule_r, public(P.box_R), public(P.box_c), P.box_h)
 
 
-def _parts(P: Placed, kind: str, idx) -> tuple:
-    """Kernel arguments of one kind, gathered at primitive indices `idx` (None: all)."""
-    sel = (lambda x: x) if idx is None else (lambda x: x[..., idx, :])
-    selr = (lambda x: x) if idx is None else (lambda x: x[idx])
+def _robot_args(P: _Columns, kind: str, lead: int, batch) -> tuple:
+    """Kernel arguments of all the robot's primitives of one kind, as component vectors of
+    shape (N, *[1] * lead, *batch) (`batch` of prod B, padded with ones); radii and half
+    extents get unit axes in their place."""
+    tail = (*(1,) * lead, *batch)
+    return _kind_args(P, kind, lambda x: tuple(c.reshape(c.shape[0], *tail) for c in x),
+                      lambda x: x.reshape(-1, *(1,) * len(tail)))
+
+
+def _kind_args(P: _Columns, kind: str, vec, const) -> tuple:
+    """Kernel arguments of one kind: `vec` maps each (3, N, B) point array to a component
+    vector, `const` each (N,) radius or half-extent array."""
     if kind == "sphere":
-        return sel(P.sphere_c), selr(P.sphere_r)
+        return vec(P.sphere_c), const(P.sphere_r)
     if kind == "capsule":
-        return sel(P.capsule_a), sel(P.capsule_b), selr(P.capsule_r)
-    R = P.box_R if idx is None else P.box_R[..., idx, :, :]
-    return R, sel(P.box_c), (P.box_h if idx is None else P.box_h[idx])
+        return vec(P.capsule_a), vec(P.capsule_b), const(P.capsule_r)
+    return (tuple(vec(row) for row in P.box_R), vec(P.box_c),
+            tuple(const(P.box_h[:, k]) for k in range(3)))
 
 
-_KERNELS = {
-    ("sphere", "sphere"): D.sphere_sphere, ("sphere", "capsule"): D.sphere_capsule,
-    ("sphere", "box"): D.sphere_box, ("capsule", "capsule"): D.capsule_capsule,
-    ("capsule", "box"): D.capsule_box, ("box", "box"): D.box_box,
-    ("sphere", "halfspace"): D.sphere_halfspace, ("capsule", "halfspace"): D.capsule_halfspace,
-    ("box", "halfspace"): D.box_halfspace,
+_COMPONENT = {
+    ("sphere", "sphere"): K.sphere_sphere, ("sphere", "capsule"): K.sphere_capsule,
+    ("sphere", "box"): K.sphere_box, ("capsule", "capsule"): K.capsule_capsule,
+    ("sphere", "halfspace"): K.sphere_halfspace, ("capsule", "halfspace"): K.capsule_halfspace,
+    ("box", "halfspace"): K.box_halfspace,
 }
+_ARRAY = {("capsule", "box"): D.capsule_box, ("box", "box"): D.box_box}
+
+
+def _stacked(kind: str, args: tuple) -> tuple:
+    """Component arguments of one kind as the (..., 3) arrays of `jaxkin.collision.distance`."""
+    vec = lambda v: jnp.stack(jnp.broadcast_arrays(*v), axis=-1)  # noqa: E731
+    if kind == "sphere":
+        return vec(args[0]), args[1]
+    if kind == "capsule":
+        return vec(args[0]), vec(args[1]), args[2]
+    if kind == "box":
+        return jnp.stack([vec(row) for row in args[0]], axis=-2), vec(args[1]), vec(args[2])
+    return vec(args[0]), args[1]
+
+
+def _distance(ka: str, a: tuple, kb: str, b: tuple) -> jax.Array:
+    """Signed distances between primitives of kinds ka and kb (component arguments)."""
+    if (ka, kb) not in _COMPONENT and (ka, kb) not in _ARRAY:
+        (ka, a), (kb, b) = (kb, b), (ka, a)
+    if (ka, kb) in _COMPONENT:
+        return _COMPONENT[ka, kb](*a, *b)
+    return _ARRAY[ka, kb](*_stacked(ka, a), *_stacked(kb, b))
 
 
 @functools.lru_cache(maxsize=64)
@@ -116,13 +187,22 @@ def self_pair_links(geom: Geometry) -> tuple[tuple[int, int], ...]:
     return tuple(p for g in _groups(geom) for p in g[4])
 
 
-def _self(P: Placed, geom: Geometry, batch) -> jax.Array:
+def _pair_args(P: _Columns, kind: str, idx: np.ndarray) -> tuple:
+    """Kernel arguments of the primitives at static indices `idx` of one kind: component
+    vectors of (K, B) arrays, radii and half extents (K, 1)."""
+    return _kind_args(P, kind, lambda x: tuple(x[:, idx]), lambda x: x[idx, None])
+
+
+def _self(P: _Columns, geom: Geometry) -> jax.Array:
+    """(P, B) self-collision distances, batch-last."""
     out = []
+    B = P.sphere_c.shape[-1]
     for ka, kb, ia, ib, _ in _groups(geom):
-        out.append(_KERNELS[ka, kb](*_parts(P, ka, ia), *_parts(P, kb, ib)))
+        d = _distance(ka, _pair_args(P, ka, ia), kb, _pair_args(P, kb, ib))
+        out.append(jnp.broadcast_to(d, (len(ia), B)))
     if not out:
-        return jnp.zeros((*batch, 0), P.sphere_r.dtype)
-    return jnp.concatenate([jnp.broadcast_to(d, (*batch, d.shape[-1])) for d in out], -1)
+        return jnp.zeros((0, B), P.sphere_r.dtype)
+    return jnp.concatenate(out, 0)
 
 
 def self_distances(robot: Robot, geom: Geometry, q) -> jax.Array:
@@ -136,8 +216,9 @@ def self_distances(robot: Robot, geom: Geometry, q) -> jax.Array:
         links ``self_pair_links(geom)[k]`` (several entries per link pair when links carry
         several primitives).
     """
-    q = robot.check_q(q)
-    return _self(placed(robot, geom, q), geom, q.shape[:-1])
+    P = _columns(robot, geom, q)
+    d = _self(P, geom)
+    return jnp.moveaxis(d, 0, -1).reshape(*P.batch, d.shape[0])
 
 
 # ------------------------------------------------------------------------------------------------
@@ -241,51 +322,58 @@ def obstacles(*, spheres=None, capsules=None, boxes=None, halfspaces=None, point
     return Obstacles(sc, sr, ca, cb, cr, bp, bh, hn, hd)
 
 
-def _obstacle_parts(O: Obstacles, kind: str) -> tuple:
-    """Kernel arguments of one obstacle kind with an axis for the robot primitives."""
-    x = lambda a: a[..., None, :, :]  # noqa: E731  (..., 1, M, 3)
-    s = lambda a: a[..., None, :]  # noqa: E731    (..., 1, M)
+def _obstacle_args(O: Obstacles, kind: str, ndim: int) -> tuple:
+    """Kernel arguments of one obstacle kind, obstacle axis first after a unit axis for the
+    robot's primitives: (1, M, *scene) per component, scene axes padded to `ndim` axes."""
+
+    def lead(x):  # (*scene, M) -> (1, M, *[1] * pad, *scene)
+        x = jnp.moveaxis(x, -1, 0)
+        return x.reshape(1, x.shape[0], *(1,) * (ndim - (x.ndim - 1)), *x.shape[1:])
+
+    vec = lambda x: tuple(lead(x[..., k]) for k in range(3))  # noqa: E731
     if kind == "sphere":
-        return x(O.sphere_center), s(O.sphere_radius)
+        return vec(O.sphere_center), lead(O.sphere_radius)
     if kind == "capsule":
-        return x(O.capsule_a), x(O.capsule_b), s(O.capsule_radius)
+        return vec(O.capsule_a), vec(O.capsule_b), lead(O.capsule_radius)
     if kind == "box":
-        return O.box_pose[..., None, :, :3, :3], x(O.box_pose[..., :3, 3]), x(O.box_half)
-    return x(O.halfspace_normal), s(O.halfspace_offset)
+        T = O.box_pose
+        return (tuple(tuple(lead(T[..., i, j]) for j in range(3)) for i in range(3)),
+                vec(T[..., :3, 3]), vec(O.box_half))
+    return vec(O.halfspace_normal), lead(O.halfspace_offset)
 
 
-def _robot_parts(P: Placed, kind: str) -> tuple:
-    """Kernel arguments of one robot kind with an axis for the obstacles."""
-    if kind == "sphere":
-        return P.sphere_c[..., None, :], P.sphere_r[:, None]
-    if kind == "capsule":
-        return P.capsule_a[..., None, :], P.capsule_b[..., None, :], P.capsule_r[:, None]
-    return P.box_R[..., None, :, :], P.box_c[..., None, :], P.box_h[:, None, :]
+_OBSTACLE_KINDS = ("sphere", "capsule", "box", "halfspace")
 
 
-def _world(P: Placed, geom: Geometry, O: Obstacles, batch) -> jax.Array:
+def _scene_shape(O: Obstacles) -> tuple[int, ...]:
+    leaves = (O.sphere_radius, O.capsule_radius, O.box_half[..., 0], O.halfspace_offset)
+    return tuple(np.broadcast_shapes(*(x.shape[:-1] for x in leaves)))
+
+
+def _world(P: _Columns, geom: Geometry, O: Obstacles) -> tuple[jax.Array, tuple[int, ...]]:
+    """(N, M, *full) distances of every robot primitive to every obstacle, batch-last, and
+    full = the broadcast of the configurations' and the scenes' batch shapes."""
+    try:
+        full = tuple(np.broadcast_shapes(P.batch, _scene_shape(O)))
+    except ValueError:
+        raise ValueError(f"obstacles: scene axes {_scene_shape(O)} do not broadcast against "
+                         f"the configurations' batch shape {P.batch}") from None
+    ndim = len(full)
+    qb = (*(1,) * (ndim - len(P.batch)), *P.batch)
     n_robot = (len(geom.sphere_link), len(geom.capsule_link), len(geom.box_link))
-    obs_kinds = ("sphere", "capsule", "box", "halfspace")
     rows = []
     for ka, na in zip(KINDS, n_robot, strict=True):
         if na == 0:
             continue
-        cols = []
-        for kb, nb in zip(obs_kinds, O.counts, strict=True):
-            if nb == 0:
-                continue
-            key = (ka, kb) if (ka, kb) in _KERNELS else (kb, ka)
-            a, b = _robot_parts(P, ka), _obstacle_parts(O, kb)
-            d = _KERNELS[key](*a, *b) if key == (ka, kb) else _KERNELS[key](*b, *a)
-            cols.append(d)
+        a = _robot_args(P, ka, 1, qb)
+        cols = [jnp.broadcast_to(_distance(ka, a, kb, _obstacle_args(O, kb, ndim)),
+                                 (na, nb, *full))
+                for kb, nb in zip(_OBSTACLE_KINDS, O.counts, strict=True) if nb]
         if cols:
-            full = jnp.broadcast_shapes(*(c.shape[:-1] for c in cols))
-            rows.append(jnp.concatenate([jnp.broadcast_to(c, (*full, c.shape[-1]))
-                                         for c in cols], -1))
+            rows.append(jnp.concatenate(cols, 1))
     if not rows:
-        return jnp.zeros((*batch, geom.num_primitives, O.num_obstacles), P.sphere_r.dtype)
-    full = jnp.broadcast_shapes(*(r.shape[:-2] for r in rows))
-    return jnp.concatenate([jnp.broadcast_to(r, (*full, *r.shape[-2:])) for r in rows], -2)
+        return jnp.zeros((geom.num_primitives, O.num_obstacles, *full), P.sphere_r.dtype), full
+    return jnp.concatenate(rows, 0), full
 
 
 def world_distances(robot: Robot, geom: Geometry, q, obstacles: Obstacles) -> jax.Array:
@@ -300,23 +388,27 @@ def world_distances(robot: Robot, geom: Geometry, q, obstacles: Obstacles) -> ja
         dtype of q.
     """
     q = robot.check_q(q)
-    return _world(placed(robot, geom, q), geom, obstacles.astype(q.dtype), q.shape[:-1])
+    P = _columns(robot, geom, q)
+    d, _ = _world(P, geom, obstacles.astype(q.dtype))
+    return jnp.moveaxis(d, (0, 1), (-2, -1))
 
 
 def _all(robot, geom, q, obstacles, self_collision: bool) -> jax.Array:
-    """(..., K) every distance asked for, flattened."""
+    """(K, ...) every distance asked for, flattened along a leading axis (batch last)."""
     q = robot.check_q(q)
-    P = placed(robot, geom, q)
-    parts = []
-    if self_collision:
-        parts.append(_self(P, geom, q.shape[:-1]))
+    P = _columns(robot, geom, q)
+    parts, full = [], P.batch
     if obstacles is not None:
-        w = _world(P, geom, obstacles.astype(q.dtype), q.shape[:-1])
-        parts.append(w.reshape(*w.shape[:-2], -1))
+        w, full = _world(P, geom, obstacles.astype(q.dtype))
+        parts.append(w.reshape(-1, *full))
+    if self_collision:
+        d = _self(P, geom)
+        parts.insert(0, jnp.broadcast_to(d.reshape(d.shape[0], *(1,) * (len(full)
+                                                                          - len(P.batch)),
+                                                    *P.batch), (d.shape[0], *full)))
     if not parts:
         raise ValueError("nothing to check: self_collision=False and no obstacles")
-    batch = jnp.broadcast_shapes(*(p.shape[:-1] for p in parts))
-    return jnp.concatenate([jnp.broadcast_to(p, (*batch, p.shape[-1])) for p in parts], -1)
+    return jnp.concatenate(parts, 0)
 
 
 def min_distance(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None = None, *,
@@ -324,7 +416,7 @@ def min_distance(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None = 
     """(...,) the smallest signed distance over self pairs and obstacles (the clearance);
     +inf when nothing is checked for some configuration."""
     d = _all(robot, geom, q, obstacles, self_collision)
-    return jnp.min(d, axis=-1, initial=jnp.inf)
+    return jnp.min(d, axis=0, initial=jnp.inf)
 
 
 def in_collision(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None = None, *,
@@ -347,7 +439,7 @@ def collision_cost(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None 
     every clearance is at least `margin`, smooth (C1) everywhere, usable in any loss."""
     if not margin > 0:
         raise ValueError(f"margin: expected a positive distance in metres, got {margin}")
-    return jnp.sum(penalty(_all(robot, geom, q, obstacles, self_collision), margin), -1)
+    return jnp.sum(penalty(_all(robot, geom, q, obstacles, self_collision), margin), 0)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -75,6 +75,10 @@ def vadd(a, b):
     return tuple(add(x, y) for x, y in zip(a, b, strict=True))
 
 
+def vsub(a, b):
+    return tuple(sub(x, y) for x, y in zip(a, b, strict=True))
+
+
 def cross(a, b):
     return (
         sub(mul(a[1], b[2]), mul(a[2], b[1])),
