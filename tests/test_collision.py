@@ -147,6 +147,36 @@ def test_gradients_match_finite_differences(scene):
                                atol=1e-5, rtol=1e-5)
 
 
+def test_envelope_rules_forward_mode_and_second_order(scene):
+    """The segment kernels' derivative rules (n . dp with the closest-point parameters held):
+    forward mode equals reverse mode, and the second derivative along a direction equals
+    central differences of the gradient (float64, generic separated rows)."""
+    s = _as(scene, jnp.float64)
+    rng = np.random.default_rng(5)
+    cases = {
+        "sphere_sphere": (D.sphere_sphere, ("c1", "r1", "c2", "r2")),
+        "sphere_capsule": (D.sphere_capsule, ("c1", "r1", "a2", "b2", "r2")),
+        "capsule_capsule": (D.capsule_capsule, ("a1", "b1", "r1", "a2", "b2", "r2")),
+    }
+    for name, (fn, keys) in cases.items():
+        args = tuple(s[k] for k in keys)
+        v = tuple(jnp.asarray(rng.normal(size=x.shape)) for x in args)
+        total = lambda *a, fn=fn: jnp.sum(fn(*a))  # noqa: E731
+        _, fwd = jax.jvp(total, args, v)
+        rev = sum(jnp.sum(g * t) for g, t in zip(jax.grad(total, range(len(args)))(*args), v,
+                                                    strict=True))
+        assert float(fwd) == pytest.approx(float(rev), rel=1e-10, abs=1e-10), name
+        hv = jax.jvp(jax.grad(total, range(len(args))), args, v)[1]
+        eps = 1e-5
+        gp = jax.grad(total, range(len(args)))(*(x + eps * t for x, t in zip(args, v,
+                                                                              strict=True)))
+        gm = jax.grad(total, range(len(args)))(*(x - eps * t for x, t in zip(args, v,
+                                                                              strict=True)))
+        for h, a, b in zip(hv, gp, gm, strict=True):
+            np.testing.assert_allclose(np.asarray(h), np.asarray((a - b) / (2 * eps)),
+                                       atol=1e-5, rtol=1e-4, err_msg=name)
+
+
 def _degenerate_scene(scene) -> dict:
     """Rows where every kind is degenerate at once: coincident centres and capsules, touching
     pairs, parallel and zero-length capsules, aligned boxes, a face lying on the half-space."""

@@ -18,7 +18,8 @@ import jax.numpy as jnp
 
 from jaxkin.lie import components as C
 
-__all__ = ["norm", "point_segment", "segment_segment_points", "point_box", "sphere_sphere",
+__all__ = ["norm", "divide", "segment_parameter", "point_segment", "on_segment",
+           "segment_segment_parameters", "segment_segment_points", "point_box", "sphere_sphere",
            "sphere_capsule", "sphere_box", "capsule_capsule", "sphere_halfspace",
            "capsule_halfspace", "box_halfspace"]
 
@@ -40,20 +41,27 @@ def _eps(x: jax.Array) -> float:
     return float(jnp.finfo(x.dtype).eps)
 
 
-def point_segment(p, a, b):
-    """Closest point to p on the segment ab (a itself when a == b)."""
+def segment_parameter(p, a, b) -> jax.Array:
+    """t in [0, 1] of the point of segment ab closest to p (0 when a == b)."""
     d = C.vsub(b, a)
     dd = C.dot(d, d)
-    t = jnp.clip(divide(C.dot(C.vsub(p, a), d), dd, dd > 0), 0.0, 1.0)
-    return C.vadd(a, C.scale(t, d))
+    return jnp.clip(divide(C.dot(C.vsub(p, a), d), dd, dd > 0), 0.0, 1.0)
 
 
-def segment_segment_points(a1, b1, a2, b2):
-    """Closest points (p1 on a1b1, p2 on a2b2) of two segments (Ericson 5.1.9).
+def point_segment(p, a, b):
+    """Closest point to p on the segment ab (a itself when a == b)."""
+    return on_segment(a, b, segment_parameter(p, a, b))
 
-    Zero-length segments are points; parallel segments take p1 at the end a1 side of the
-    overlap.
-    """
+
+def on_segment(a, b, s):
+    """a + s (b - a)."""
+    return C.vadd(a, C.scale(s, C.vsub(b, a)))
+
+
+def segment_segment_parameters(a1, b1, a2, b2) -> tuple[jax.Array, jax.Array]:
+    """(s, t) in [0, 1]^2 of the closest points a1 + s (b1 - a1), a2 + t (b2 - a2) of two
+    segments (Ericson 5.1.9). Zero-length segments are points; parallel segments take the
+    point at the end a1 side of the overlap."""
     d1, d2, r = C.vsub(b1, a1), C.vsub(b2, a2), C.vsub(a1, a2)
     a, e, f = C.dot(d1, d1), C.dot(d2, d2), C.dot(d2, r)
     c, bb = C.dot(d1, r), C.dot(d1, d2)
@@ -72,7 +80,13 @@ def segment_segment_points(a1, b1, a2, b2):
     s = jnp.where(ok1, s, 0.0)
     t = jnp.where(ok1, jnp.where(ok2, t, 0.0), t_pt)
     s = jnp.where(ok1 & ~ok2, s_low, s)
-    return C.vadd(a1, C.scale(s, d1)), C.vadd(a2, C.scale(t, d2))
+    return s, t
+
+
+def segment_segment_points(a1, b1, a2, b2):
+    """Closest points (p1 on a1b1, p2 on a2b2) of two segments (`segment_segment_parameters`)."""
+    s, t = segment_segment_parameters(a1, b1, a2, b2)
+    return on_segment(a1, b1, s), on_segment(a2, b2, t)
 
 
 def point_box(p, R, c, h) -> jax.Array:
@@ -84,21 +98,71 @@ def point_box(p, R, c, h) -> jax.Array:
     return outside + inside
 
 
+# The distance between closest points is a minimum over the segment parameters, so (envelope
+# theorem) its derivative is that of |p1 - p2| with the parameters held fixed: n . (dp1 - dp2)
+# for the unit direction n = (p1 - p2) / |p1 - p2| (0 where the points coincide). The rules
+# below say so directly: the reverse pass is then a few products per input instead of the
+# transpose of every clamp and branch of the closest-point search. They are differentiable
+# functions of the primal inputs, so second derivatives stay exact.
+
+
+def _mix(da, db, s):
+    """(1 - s) da + s db: the tangent of a + s (b - a) with s held fixed."""
+    return tuple(x + s * (y - x) for x, y in zip(da, db, strict=True))
+
+
+def _direction(v):
+    """(|v|, v / |v|), the direction 0 (with finite derivatives) at v = 0."""
+    dist = norm(v)
+    ok = dist > 0
+    return dist, tuple(divide(x, dist, ok) for x in v)
+
+
+@jax.custom_jvp
 def sphere_sphere(c1, r1, c2, r2) -> jax.Array:
     return norm(C.vsub(c1, c2)) - (r1 + r2)
 
 
+@sphere_sphere.defjvp
+def _sphere_sphere_jvp(primals, tangents):
+    c1, r1, c2, r2 = primals
+    dc1, dr1, dc2, dr2 = tangents
+    dist, n = _direction(C.vsub(c1, c2))
+    return dist - (r1 + r2), C.dot(n, C.vsub(dc1, dc2)) - (dr1 + dr2)
+
+
+@jax.custom_jvp
 def sphere_capsule(c, r, a, b, rc) -> jax.Array:
     return norm(C.vsub(c, point_segment(c, a, b))) - (r + rc)
+
+
+@sphere_capsule.defjvp
+def _sphere_capsule_jvp(primals, tangents):
+    c, r, a, b, rc = primals
+    dc, dr, da, db, drc = tangents
+    t = segment_parameter(c, a, b)
+    dist, n = _direction(C.vsub(c, on_segment(a, b, t)))
+    return dist - (r + rc), C.dot(n, C.vsub(dc, _mix(da, db, t))) - (dr + drc)
 
 
 def sphere_box(c, r, R, cb, h) -> jax.Array:
     return point_box(c, R, cb, h) - r
 
 
+@jax.custom_jvp
 def capsule_capsule(a1, b1, r1, a2, b2, r2) -> jax.Array:
     p1, p2 = segment_segment_points(a1, b1, a2, b2)
     return norm(C.vsub(p1, p2)) - (r1 + r2)
+
+
+@capsule_capsule.defjvp
+def _capsule_capsule_jvp(primals, tangents):
+    a1, b1, r1, a2, b2, r2 = primals
+    da1, db1, dr1, da2, db2, dr2 = tangents
+    s, t = segment_segment_parameters(a1, b1, a2, b2)
+    dist, n = _direction(C.vsub(on_segment(a1, b1, s), on_segment(a2, b2, t)))
+    tangent = C.dot(n, C.vsub(_mix(da1, db1, s), _mix(da2, db2, t))) - (dr1 + dr2)
+    return dist - (r1 + r2), tangent
 
 
 def sphere_halfspace(c, r, n, d) -> jax.Array:

@@ -52,8 +52,9 @@ class Placed(NamedTuple):
 
 
 class _Columns(NamedTuple):
-    """The same placements batch-last: (3, N, B) points, (3, 3, N, B) rotations, for a batch
-    of B = prod(batch) configurations. Every component is then a contiguous (N, B) block."""
+    """The same placements batch-last: (N, 3, B) points, (N, 3, 3, B) rotations, for a batch
+    of B = prod(batch) configurations. Every coordinate of a primitive is then a contiguous row
+    of B values, and picking primitives (pairs) copies whole rows."""
 
     sphere_c: jax.Array
     sphere_r: jax.Array
@@ -74,21 +75,21 @@ def _columns(robot: Robot, geom: Geometry, q: jax.Array) -> _Columns:
     links = geom.links
     column = {link: k for k, link in enumerate(links)}
     if links:
-        T = jnp.transpose(tree.transforms(robot, qf, links, rows=3), (2, 3, 1, 0))  # (3,4,L,B)
+        T = jnp.transpose(tree.transforms(robot, qf, links, rows=3), (1, 2, 3, 0))  # (L,3,4,B)
     else:
-        T = jnp.zeros((3, 4, 0, qf.shape[0]), qf.dtype)
+        T = jnp.zeros((0, 3, 4, qf.shape[0]), qf.dtype)
 
-    def frames(link_of):  # (3, 4, N, B) poses of the links the primitives ride on
-        return T[:, :, np.asarray([column[i] for i in link_of], np.int64)]
+    def frames(link_of):  # (N, 3, 4, B) poses of the links the primitives ride on
+        return T[np.asarray([column[i] for i in link_of], np.int64)]
 
-    def apply(Tl, p):  # points p (N, 3) in link frames -> (3, N, B)
-        return jnp.stack([sum(Tl[k, j] * p[:, j, None] for j in range(3)) + Tl[k, 3]
-                          for k in range(3)])
+    def apply(Tl, p):  # points p (N, 3) in link frames -> (N, 3, B)
+        return jnp.stack([sum(Tl[:, k, j] * p[:, j, None] for j in range(3)) + Tl[:, k, 3]
+                          for k in range(3)], axis=1)
 
     Ts, Tc, Tb = frames(geom.sphere_link), frames(geom.capsule_link), frames(geom.box_link)
     Rb = g.box_pose[:, :3, :3]
-    box_R = jnp.stack([jnp.stack([sum(Tb[i, j] * Rb[:, j, k, None] for j in range(3))
-                                  for k in range(3)]) for i in range(3)])
+    box_R = jnp.stack([jnp.stack([sum(Tb[:, i, j] * Rb[:, j, k, None] for j in range(3))
+                                  for k in range(3)], axis=1) for i in range(3)], axis=1)
     return _Columns(apply(Ts, g.sphere_center), g.sphere_radius, apply(Tc, g.capsule_a),
                     apply(Tc, g.capsule_b), g.capsule_radius, box_R,
                     apply(Tb, g.box_pose[:, :3, 3]), g.box_half, batch)
@@ -98,8 +99,8 @@ def placed(robot: Robot, geom: Geometry, q: jax.Array) -> Placed:
     """World placements of all primitives: (..., N_kind, 3) points, rotations for boxes."""
     P = _columns(robot, geom, q)
 
-    def public(x):  # (..., N, B) batch-last -> (*batch, N, ...)
-        x = jnp.transpose(x, (x.ndim - 1, x.ndim - 2, *range(x.ndim - 2)))  # (B, N, ...)
+    def public(x):  # (N, ..., B) batch-last -> (*batch, N, ...)
+        x = jnp.moveaxis(x, -1, 0)  # (B, N, ...)
         return x.reshape(*P.batch, *x.shape[1:])
 
     return Placed(public(P.sphere_c), P.sphere_r, public(P.capsule_a), public(P.capsule_b),
@@ -111,18 +112,19 @@ def _robot_args(P: _Columns, kind: str, lead: int, batch) -> tuple:
     shape (N, *[1] * lead, *batch) (`batch` of prod B, padded with ones); radii and half
     extents get unit axes in their place."""
     tail = (*(1,) * lead, *batch)
-    return _kind_args(P, kind, lambda x: tuple(c.reshape(c.shape[0], *tail) for c in x),
+    return _kind_args(P, kind, lambda x: tuple(x[:, c].reshape(x.shape[0], *tail)
+                                               for c in range(3)),
                       lambda x: x.reshape(-1, *(1,) * len(tail)))
 
 
 def _kind_args(P: _Columns, kind: str, vec, const) -> tuple:
-    """Kernel arguments of one kind: `vec` maps each (3, N, B) point array to a component
+    """Kernel arguments of one kind: `vec` maps each (N, 3, B) point array to a component
     vector, `const` each (N,) radius or half-extent array."""
     if kind == "sphere":
         return vec(P.sphere_c), const(P.sphere_r)
     if kind == "capsule":
         return vec(P.capsule_a), vec(P.capsule_b), const(P.capsule_r)
-    return (tuple(vec(row) for row in P.box_R), vec(P.box_c),
+    return (tuple(vec(P.box_R[:, i]) for i in range(3)), vec(P.box_c),
             tuple(const(P.box_h[:, k]) for k in range(3)))
 
 
@@ -190,7 +192,11 @@ def self_pair_links(geom: Geometry) -> tuple[tuple[int, int], ...]:
 def _pair_args(P: _Columns, kind: str, idx: np.ndarray) -> tuple:
     """Kernel arguments of the primitives at static indices `idx` of one kind: component
     vectors of (K, B) arrays, radii and half extents (K, 1)."""
-    return _kind_args(P, kind, lambda x: tuple(x[:, idx]), lambda x: x[idx, None])
+    def vec(x):
+        rows = x[idx]  # (K, 3, B): whole rows copied
+        return rows[:, 0], rows[:, 1], rows[:, 2]
+
+    return _kind_args(P, kind, vec, lambda x: x[idx, None])
 
 
 def _self(P: _Columns, geom: Geometry) -> jax.Array:
