@@ -10,6 +10,9 @@ Primitives, each a few arrays whose leading axes broadcast NumPy-style:
 | box | `R (..., 3, 3)`, `c (..., 3)`, `h (..., 3)` | axes as columns, centre, half extents |
 | half-space | `n (..., 3)`, `d (...)` | the solid {x : n.x <= d}, n a unit normal |
 
+The implementation is `jaxkin.collision.kernels` (component vectors); these functions split
+the trailing axis of length 3 and call it, except box-box, which is written on arrays here.
+
 Accuracy. Separated pairs get the exact Euclidean distance. Penetrating pairs get minus the
 penetration depth (the shortest translation that separates them) exactly for sphere-sphere,
 sphere-capsule, capsule-capsule whose axes do not cross, sphere-box (centre inside or not),
@@ -21,6 +24,10 @@ Gradients. Norms go through `safe_norm` (zero gradient at coincident points) and
 is guarded with the double-`where` pattern, so touching pairs, coincident centres, parallel or
 zero-length segments and parallel box edges give finite values and gradients. Where the closest
 points are not unique (coincident centres, parallel capsules) the gradient is one valid choice.
+The sphere/capsule pairs and the capsule-box distance when apart differentiate by the envelope
+theorem (the gradient of the distance between the closest points, held fixed), which is the
+exact derivative and a cheap reverse pass; the segment-box closest point is found exactly on
+the convex, piecewise-quadratic squared distance along the segment.
 
 References:
     C. Ericson, Real-Time Collision Detection (2005), 5.1.9 (closest points of two segments) and
@@ -61,11 +68,6 @@ def _vec(x: jax.Array):
 def _mat(R: jax.Array):
     """(..., 3, 3) array -> component matrix (rows)."""
     return tuple(_vec(R[..., i, :]) for i in range(3))
-
-
-def _point_segment(p: jax.Array, a: jax.Array, b: jax.Array) -> jax.Array:
-    """Closest point to p on segment ab (a itself when a == b)."""
-    return jnp.stack(K.point_segment(_vec(p), _vec(a), _vec(b)), axis=-1)
 
 
 def segment_segment_points(a1, b1, a2, b2) -> tuple[jax.Array, jax.Array]:
@@ -136,26 +138,7 @@ def _box_radius(n, R, h) -> jax.Array:
 def capsule_box(a, b, r, R, c, h) -> jax.Array:
     """Capsule-box signed distance: exact segment-box distance when apart, separating-axis
     depth when overlapping, minus the radius."""
-    d = b - a
-    cross = jnp.cross(d[..., None, :], jnp.swapaxes(R, -1, -2))
-    axes = jnp.concatenate([jnp.broadcast_to(jnp.swapaxes(R, -1, -2), cross.shape), cross], -2)
-    n, ok = _unit_axes(axes)
-    ok = ok.at[..., :3].set(True)
-    mid = 0.5 * (a + b)
-    gap = _axis_gaps(n, ok, jnp.einsum("...kj,...j->...k", n, mid - c),
-                     0.5 * jnp.abs(jnp.einsum("...kj,...j->...k", n, d)), _box_radius(n, R, h))
-    corners = _corners(R, c, h)
-    ends = jnp.stack([a, b], axis=-2)
-    d_ends = jnp.maximum(point_box(ends, R[..., None, :, :], c[..., None, :],
-                                   h[..., None, :]), 0.0)
-    a_, b_ = a[..., None, :], b[..., None, :]
-    d_corners = safe_norm(corners - _point_segment(corners, a_, b_))
-    e0, e1 = corners[..., _EDGES[:, 0], :], corners[..., _EDGES[:, 1], :]
-    p1, p2 = segment_segment_points(a_, b_, e0, e1)
-    d_edges = safe_norm(p1 - p2)
-    apart = jnp.minimum(jnp.minimum(jnp.min(d_ends, -1), jnp.min(d_corners, -1)),
-                        jnp.min(d_edges, -1))
-    return jnp.where(gap > 0, apart, gap) - r
+    return K.capsule_box(_vec(a), _vec(b), r, _mat(R), _vec(c), _vec(h))
 
 
 def box_box(R1, c1, h1, R2, c2, h2) -> jax.Array:

@@ -19,9 +19,10 @@ import jax.numpy as jnp
 from jaxkin.lie import components as C
 
 __all__ = ["norm", "divide", "segment_parameter", "point_segment", "on_segment",
-           "segment_segment_parameters", "segment_segment_points", "point_box", "sphere_sphere",
-           "sphere_capsule", "sphere_box", "capsule_capsule", "sphere_halfspace",
-           "capsule_halfspace", "box_halfspace"]
+           "segment_segment_parameters", "segment_segment_points", "segment_box_parameter",
+           "segment_box", "point_box", "sphere_sphere", "sphere_capsule", "sphere_box",
+           "capsule_capsule", "capsule_box", "sphere_halfspace", "capsule_halfspace",
+           "box_halfspace"]
 
 
 def norm(v) -> jax.Array:
@@ -163,6 +164,96 @@ def _capsule_capsule_jvp(primals, tangents):
     dist, n = _direction(C.vsub(on_segment(a1, b1, s), on_segment(a2, b2, t)))
     tangent = C.dot(n, C.vsub(_mix(da1, db1, s), _mix(da2, db2, t))) - (dr1 + dr2)
     return dist - (r1 + r2), tangent
+
+
+def _sort(values: list) -> list:
+    """Elementwise ascending sort of a short list of same-shape arrays (odd-even merges)."""
+    v = list(values)
+    n = len(v)
+    for rnd in range(n):
+        for i in range(rnd % 2, n - 1, 2):
+            v[i], v[i + 1] = jnp.minimum(v[i], v[i + 1]), jnp.maximum(v[i], v[i + 1])
+    return v
+
+
+def segment_box_parameter(a, b, h) -> jax.Array:
+    """s in [0, 1] of the point of segment ab nearest to the box [-h, h] (its own frame).
+
+    f(s) = sum_k max(|a_k + s d_k| - h_k, 0)^2 is convex and quadratic between the (at most six)
+    parameters where a coordinate crosses a face plane; on each piece the active faces are
+    fixed, so its minimiser is one division, clamped to the piece. The piece with the smallest
+    minimum holds the exact minimiser."""
+    d = C.vsub(b, a)
+    cuts = [jnp.zeros_like(d[0]), jnp.ones_like(d[0])]
+    for k in range(3):
+        moving = d[k] != 0
+        for sign in (-1.0, 1.0):
+            cuts.append(jnp.clip(divide(sign * h[k] - a[k], d[k], moving), 0.0, 1.0))
+    u = _sort(cuts)
+    best = best_s = None
+    for lo, hi in zip(u[:-1], u[1:], strict=True):
+        mid = 0.5 * (lo + hi)
+        num = den = 0.0
+        for k in range(3):
+            x = a[k] + mid * d[k]
+            active = jnp.abs(x) > h[k]
+            num = num + jnp.where(active, d[k] * (jnp.sign(x) * h[k] - a[k]), 0.0)
+            den = den + jnp.where(active, d[k] * d[k], 0.0)
+        s = jnp.where(den > 0, jnp.clip(divide(num, den, den > 0), lo, hi), mid)
+        f = sum(jnp.maximum(jnp.abs(a[k] + s * d[k]) - h[k], 0.0) ** 2 for k in range(3))
+        if best is None:
+            best, best_s = f, s
+        else:
+            better = f < best
+            best, best_s = jnp.where(better, f, best), jnp.where(better, s, best_s)
+    return best_s
+
+
+def _box_offset(p, h):
+    """p minus its nearest point of the box [-h, h]: zero inside."""
+    return tuple(x - jnp.clip(x, -hx, hx) for x, hx in zip(p, h, strict=True))
+
+
+@jax.custom_jvp
+def segment_box(a, b, h) -> jax.Array:
+    """Distance from the segment ab to the box [-h, h] (its own frame), 0 where they meet."""
+    return norm(_box_offset(on_segment(a, b, segment_box_parameter(a, b, h)), h))
+
+
+@segment_box.defjvp
+def _segment_box_jvp(primals, tangents):
+    # Envelope theorem again: with s and the touched faces held, d|e| = n . dP - sum |n_k| dh_k.
+    (a, b, h), (da, db, dh) = primals, tangents
+    s = segment_box_parameter(a, b, h)
+    dist, n = _direction(_box_offset(on_segment(a, b, s), h))
+    tangent = C.dot(n, _mix(da, db, s)) - sum(jnp.abs(nk) * dk for nk, dk in zip(n, dh,
+                                                                                  strict=True))
+    return dist, tangent
+
+
+def capsule_box(a, b, r, R, c, h) -> jax.Array:
+    """Capsule-box signed distance: the exact segment-box distance when apart, the deepest
+    separating-axis overlap (box faces and the capsule axis crossed with them) when the
+    segment meets the box; minus the radius."""
+    al, bl = C.mat_t_vec(R, C.vsub(a, c)), C.mat_t_vec(R, C.vsub(b, c))  # the box's frame
+    d = C.vsub(bl, al)
+    mid = C.scale(0.5, C.vadd(al, bl))
+    gap = None
+    for k in range(3):  # box faces: |mid_k| - |d_k| / 2 - h_k
+        g = jnp.abs(mid[k]) - 0.5 * jnp.abs(d[k]) - h[k]
+        gap = g if gap is None else jnp.maximum(gap, g)
+    unit = (C.UNIT["x"], C.UNIT["y"], C.UNIT["z"])
+    for k in range(3):  # d x e_k (perpendicular to d: the segment projects to a point)
+        n = C.cross(d, unit[k])
+        sq = C.dot(n, n)
+        ok = sq > _eps(sq) * C.dot(d, d)
+        inv = jnp.where(ok, 1.0 / jnp.sqrt(jnp.where(ok, sq, jnp.ones_like(sq))), 0.0)
+        radius = sum(hx * jnp.abs(nx) for hx, nx in zip(h, n, strict=True) if not
+                     C.is_const(nx, 0.0))
+        g = (jnp.abs(C.dot(n, mid)) - radius) * inv
+        gap = jnp.maximum(gap, jnp.where(ok, g, -jnp.inf))
+    apart = segment_box(al, bl, h)
+    return jnp.where(gap > 0, apart, gap) - r
 
 
 def sphere_halfspace(c, r, n, d) -> jax.Array:

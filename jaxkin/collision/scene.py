@@ -8,7 +8,7 @@
 
 One FK of the links that carry geometry per configuration, then every primitive's world
 placement, kept batch-last: each coordinate of each primitive is a contiguous row over the
-configurations ((3, N, B) points), so the distance kernels (`jaxkin.collision.kernels`) are
+configurations ((N, 3, B) points), so the distance kernels (`jaxkin.collision.kernels`) are
 elementwise multiply-adds vectorised over the batch, not over a trailing axis of length 3.
 Self-collision pairs are a static list grouped by kind pair (sphere-sphere, ..., box-box): each
 group is one vectorised kernel over rows gathered at static indices, so the compiled program
@@ -132,9 +132,9 @@ _COMPONENT = {
     ("sphere", "sphere"): K.sphere_sphere, ("sphere", "capsule"): K.sphere_capsule,
     ("sphere", "box"): K.sphere_box, ("capsule", "capsule"): K.capsule_capsule,
     ("sphere", "halfspace"): K.sphere_halfspace, ("capsule", "halfspace"): K.capsule_halfspace,
-    ("box", "halfspace"): K.box_halfspace,
+    ("box", "halfspace"): K.box_halfspace, ("capsule", "box"): K.capsule_box,
 }
-_ARRAY = {("capsule", "box"): D.capsule_box, ("box", "box"): D.box_box}
+_ARRAY = {("box", "box"): D.box_box}
 
 
 def _stacked(kind: str, args: tuple) -> tuple:
