@@ -34,6 +34,10 @@ class _Bound:
     the identity of its geometry and obstacles, so that solve_ik and the workspace maps (which
     treat the callable as static) reuse their compiled programs for the same scene objects."""
 
+    batched = True
+    """Called on (N, n) batches by solve_ik: the distance kernels keep the batch contiguous,
+    which a vmap over single configurations would not."""
+
     def __init__(self, kind: str, geom, obstacles, margin: float, self_collision: bool) -> None:
         self.kind, self.geom, self.obstacles = kind, geom, obstacles
         self.margin, self.self_collision = float(margin), bool(self_collision)

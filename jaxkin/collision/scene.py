@@ -199,16 +199,18 @@ def _pair_args(P: _Columns, kind: str, idx: np.ndarray) -> tuple:
     return _kind_args(P, kind, vec, lambda x: x[idx, None])
 
 
+def _self_blocks(P: _Columns, geom: Geometry) -> list[jax.Array]:
+    """Per kind-pair group, its (K, B) self-collision distances, batch-last."""
+    B = P.sphere_c.shape[-1]
+    return [jnp.broadcast_to(_distance(ka, _pair_args(P, ka, ia), kb, _pair_args(P, kb, ib)),
+                             (len(ia), B)) for ka, kb, ia, ib, _ in _groups(geom)]
+
+
 def _self(P: _Columns, geom: Geometry) -> jax.Array:
     """(P, B) self-collision distances, batch-last."""
-    out = []
-    B = P.sphere_c.shape[-1]
-    for ka, kb, ia, ib, _ in _groups(geom):
-        d = _distance(ka, _pair_args(P, ka, ia), kb, _pair_args(P, kb, ib))
-        out.append(jnp.broadcast_to(d, (len(ia), B)))
-    if not out:
-        return jnp.zeros((0, B), P.sphere_r.dtype)
-    return jnp.concatenate(out, 0)
+    out = _self_blocks(P, geom)
+    return jnp.concatenate(out, 0) if out else jnp.zeros((0, P.sphere_c.shape[-1]),
+                                                         P.sphere_r.dtype)
 
 
 def self_distances(robot: Robot, geom: Geometry, q) -> jax.Array:
@@ -356,9 +358,10 @@ def _scene_shape(O: Obstacles) -> tuple[int, ...]:
     return tuple(np.broadcast_shapes(*(x.shape[:-1] for x in leaves)))
 
 
-def _world(P: _Columns, geom: Geometry, O: Obstacles) -> tuple[jax.Array, tuple[int, ...]]:
-    """(N, M, *full) distances of every robot primitive to every obstacle, batch-last, and
-    full = the broadcast of the configurations' and the scenes' batch shapes."""
+def _world_blocks(P: _Columns, geom: Geometry, O: Obstacles):
+    """Per robot kind, the (n_kind, M_kind, *full) distance blocks to each obstacle kind
+    (batch-last), and full = the broadcast of the configurations' and the scenes' batch
+    shapes."""
     try:
         full = tuple(np.broadcast_shapes(P.batch, _scene_shape(O)))
     except ValueError:
@@ -372,14 +375,18 @@ def _world(P: _Columns, geom: Geometry, O: Obstacles) -> tuple[jax.Array, tuple[
         if na == 0:
             continue
         a = _robot_args(P, ka, 1, qb)
-        cols = [jnp.broadcast_to(_distance(ka, a, kb, _obstacle_args(O, kb, ndim)),
-                                 (na, nb, *full))
-                for kb, nb in zip(_OBSTACLE_KINDS, O.counts, strict=True) if nb]
-        if cols:
-            rows.append(jnp.concatenate(cols, 1))
+        rows.append([jnp.broadcast_to(_distance(ka, a, kb, _obstacle_args(O, kb, ndim)),
+                                      (na, nb, *full))
+                     for kb, nb in zip(_OBSTACLE_KINDS, O.counts, strict=True) if nb])
+    return [r for r in rows if r], full
+
+
+def _world(P: _Columns, geom: Geometry, O: Obstacles) -> jax.Array:
+    """(N, M, *full) distances of every robot primitive to every obstacle, batch-last."""
+    rows, full = _world_blocks(P, geom, O)
     if not rows:
-        return jnp.zeros((geom.num_primitives, O.num_obstacles, *full), P.sphere_r.dtype), full
-    return jnp.concatenate(rows, 0), full
+        return jnp.zeros((geom.num_primitives, O.num_obstacles, *full), P.sphere_r.dtype)
+    return jnp.concatenate([jnp.concatenate(cols, 1) for cols in rows], 0)
 
 
 def world_distances(robot: Robot, geom: Geometry, q, obstacles: Obstacles) -> jax.Array:
@@ -395,34 +402,46 @@ def world_distances(robot: Robot, geom: Geometry, q, obstacles: Obstacles) -> ja
     """
     q = robot.check_q(q)
     P = _columns(robot, geom, q)
-    d, _ = _world(P, geom, obstacles.astype(q.dtype))
-    return jnp.moveaxis(d, (0, 1), (-2, -1))
+    return jnp.moveaxis(_world(P, geom, obstacles.astype(q.dtype)), (0, 1), (-2, -1))
 
 
-def _all(robot, geom, q, obstacles, self_collision: bool) -> jax.Array:
-    """(K, ...) every distance asked for, flattened along a leading axis (batch last)."""
+def _reduce(robot, geom, q, obstacles, self_collision: bool, reduce, combine) -> jax.Array:
+    """combine over the distance blocks of reduce(block, pair axes), or None without any
+    block: one kernel and its reduction per block, which XLA fuses, instead of materialising
+    and concatenating every distance first."""
     q = robot.check_q(q)
     P = _columns(robot, geom, q)
-    parts, full = [], P.batch
+    blocks, full = [], P.batch
     if obstacles is not None:
-        w, full = _world(P, geom, obstacles.astype(q.dtype))
-        parts.append(w.reshape(-1, *full))
+        rows, full = _world_blocks(P, geom, obstacles.astype(q.dtype))
+        blocks += [b for cols in rows for b in cols]
     if self_collision:
-        d = _self(P, geom)
-        parts.insert(0, jnp.broadcast_to(d.reshape(d.shape[0], *(1,) * (len(full)
-                                                                          - len(P.batch)),
-                                                    *P.batch), (d.shape[0], *full)))
-    if not parts:
+        pad = (1,) * (len(full) - len(P.batch))
+        blocks += [d.reshape(d.shape[0], *pad, *P.batch) for d in _self_blocks(P, geom)]
+    if obstacles is None and not self_collision:
         raise ValueError("nothing to check: self_collision=False and no obstacles")
-    return jnp.concatenate(parts, 0)
+    out = None
+    for x in blocks:
+        r = jnp.broadcast_to(reduce(x, tuple(range(x.ndim - len(full)))), full)
+        out = r if out is None else combine(out, r)
+    return out
+
+
+def _batch(robot: Robot, q, obstacles) -> tuple[int, ...]:
+    """The result's batch shape when nothing is checked (no pairs, no obstacles)."""
+    batch = robot.check_q(q).shape[:-1]
+    return tuple(np.broadcast_shapes(batch, _scene_shape(obstacles))) if obstacles is not None \
+        else tuple(batch)
 
 
 def min_distance(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None = None, *,
                  self_collision: bool = True) -> jax.Array:
     """(...,) the smallest signed distance over self pairs and obstacles (the clearance);
     +inf when nothing is checked for some configuration."""
-    d = _all(robot, geom, q, obstacles, self_collision)
-    return jnp.min(d, axis=0, initial=jnp.inf)
+    out = _reduce(robot, geom, q, obstacles, self_collision,
+                  lambda d, axes: jnp.min(d, axis=axes, initial=jnp.inf), jnp.minimum)
+    return out if out is not None else jnp.full(_batch(robot, q, obstacles), jnp.inf,
+                                                robot.check_q(q).dtype)
 
 
 def in_collision(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None = None, *,
@@ -445,7 +464,10 @@ def collision_cost(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None 
     every clearance is at least `margin`, smooth (C1) everywhere, usable in any loss."""
     if not margin > 0:
         raise ValueError(f"margin: expected a positive distance in metres, got {margin}")
-    return jnp.sum(penalty(_all(robot, geom, q, obstacles, self_collision), margin), 0)
+    out = _reduce(robot, geom, q, obstacles, self_collision,
+                  lambda d, axes: jnp.sum(penalty(d, margin), axis=axes), jnp.add)
+    return out if out is not None else jnp.zeros(_batch(robot, q, obstacles),
+                                                 robot.check_q(q).dtype)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -75,6 +75,11 @@ def _secondary(nullspace, robot: Robot, links):
             return -jnp.log(w + eps), -dw / (w + eps)[..., None]
 
         return (lambda qb: cost(qb)[0]), (lambda qb: cost(qb)[1])
+    elif getattr(nullspace, "batched", False):  # cost(robot, (N, n)) -> (N,), batch-aware
+        def value(qb):
+            return nullspace(robot, qb)
+
+        return value, jax.grad(lambda qb: jnp.sum(value(qb)))
     else:  # a callable cost(robot, q): solve_ik has validated the option
         def h(q1):
             return nullspace(robot, q1)
@@ -549,7 +554,9 @@ def solve_ik(
         nullspace: secondary objective for redundant arms (lm/newton), minimised in the null
             space of the task Jacobian so the primary task is not disturbed: "centering"
             (distance from the middle of the limits), "manipulability" (maximises Yoshikawa's
-            measure of the first link) or a callable cost(robot, q) on one configuration.
+            measure of the first link) or a callable cost(robot, q) on one configuration
+            (one with a true attribute ``batched`` is called on (N, n) batches and returns
+            (N,), and its gradient is that of the sum: `jaxkin.collision.ik_cost` is one).
             Elements then keep iterating after they reach the tolerance until the null-space
             step is small.
         nullspace_gain: step size (>= 0) on the secondary gradient (null-space steps are capped
