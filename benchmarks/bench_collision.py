@@ -18,7 +18,8 @@ Two more tables, float32:
 * self-collision plus 64 world spheres (seed 1, radius 5 cm, centres uniform in a 1.6 x 1.6 x
   1.2 m box around the base), the issue's scene: jaxkin's check and cost+grad;
 * PyRoki's own collision model (``pyroki.collision.RobotCollision.from_urdf``: one capsule
-  per link fitted by PyRoki, its 66 active link pairs) with the same 64 spheres, computed by
+  per link fitted by PyRoki, its active link pairs without the links that carry no
+  geometry, which PyRoki models as points) with the same 64 spheres, computed by
   PyRoki and by jaxkin on the very same capsules and pairs (a `Geometry` built from PyRoki's
   capsules; the largest difference of the distances is printed): min distance, and the
   summed `jaxkin.collision.penalty` of all distances with its gradient, one program each.
@@ -180,6 +181,12 @@ def pyroki_geometry(robot, urdf):
     u = yourdfpy.URDF.load(str(urdf))
     pk_robot = pyroki.Robot.from_urdf(u)
     pk_coll = pyroki.collision.RobotCollision.from_urdf(u)
+    # Links without collision geometry get zero capsules (points at their origins) in PyRoki's
+    # model; leave their pairs out, as jaxkin has no primitives there.
+    empty = [n for n, r, h in zip(pk_coll.link_names, np.asarray(pk_coll.coll.radius),
+                                  np.asarray(pk_coll.coll.height), strict=True) if r == h == 0]
+    pk_coll = pyroki.collision.RobotCollision.from_urdf(
+        u, user_ignore_pairs=tuple((e, n) for e in empty for n in pk_coll.link_names))
     cap = pk_coll.coll
     R = np.asarray(cap.pose.rotation().as_matrix())
     centre = np.asarray(cap.pose.translation())
@@ -255,7 +262,7 @@ def world_and_pyroki(robot64, geom64, urdf, batches, repeats, timeit, print_tabl
     theirs, ours = np.sort(np.asarray(jax.jit(pk_all)(cfg))), np.sort(np.asarray(
         jax.jit(jk_all)(q)))
     print(f"\nPyRoki's capsule model ({len(pk_coll.active_idx_i)} link pairs, "
-          f"{len(pk_coll.link_names)} capsules) + 64 world spheres, float32; largest "
+          f"{len(pk_geom.capsule_link)} capsules) + 64 world spheres, float32; largest "
           f"difference of the sorted distances, jaxkin vs PyRoki, over 64 configurations: "
           f"{np.abs(ours - theirs).max():.2e} m")
     rows = []
