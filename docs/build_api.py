@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # document this checkout, not another installed jaxkin
     sys.path.insert(0, str(ROOT))
 EXTRA_MODULES = ("jaxkin.mr", "jaxkin.cache", "jaxkin.collision.distance",
-                 "jaxkin.collision.mesh")
+                 "jaxkin.collision.kernels", "jaxkin.collision.mesh")
 
 
 def public_modules() -> list[str]:

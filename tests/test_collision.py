@@ -438,6 +438,24 @@ def test_panda_pairs_cost_and_collision(panda):
                 atol=1e-5, rtol=1e-5)
 
 
+@needs_erd
+def test_large_batches_run_in_chunks(panda, monkeypatch):
+    """A batch past the chunk size (here forced to 256, with a ragged last chunk) gives the
+    same clearances and collision flags as the distances computed in one pass."""
+    from jaxkin.collision import scene
+
+    robot, geom, urdf, fns = panda
+    rng = np.random.default_rng(4)
+    lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
+    q = jnp.asarray(lo + (hi - lo) * rng.uniform(size=(3, 200, robot.num_joints)))
+    d = np.asarray(fns["self"](q)).min(-1)
+    monkeypatch.setattr(scene, "CHUNK_PAIRS", 1)
+    assert scene._chunk(geom, None, True) == 256
+    got = jax.jit(lambda x: (C.min_distance(robot, geom, x), C.in_collision(robot, geom, x)))(q)
+    np.testing.assert_allclose(np.asarray(got[0]), d, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(got[1]), d < 0)
+
+
 def test_penalty_is_c1():
     d = jnp.linspace(-0.1, 0.1, 2001, dtype=jnp.float64)
     p = C.penalty(d, 0.05)

@@ -427,6 +427,38 @@ def _reduce(robot, geom, q, obstacles, self_collision: bool, reduce, combine) ->
     return out
 
 
+CHUNK_PAIRS = 1 << 21
+"""Distances per pass of `min_distance` and `in_collision`: a batch whose
+pairs x configurations exceed it runs as a loop over chunks of configurations (a power of two
+from 256 to 4,096), whose distance blocks then stay in cache. Measured in one pass, float32:
+Panda self-collision 335k configurations/s at B = 4,096 and 187k at 65,536; with 64 world
+spheres as well, 120k at B = 256 and 20k at 65,536."""
+
+
+def _chunk(geom: Geometry, obstacles, self_collision: bool) -> int:
+    pairs = (len(self_pair_links(geom)) if self_collision else 0) + (
+        geom.num_primitives * obstacles.num_obstacles if obstacles is not None else 0)
+    return int(np.clip(2 ** int(np.log2(max(CHUNK_PAIRS // max(pairs, 1), 1))), 256, 4096))
+
+
+def _in_chunks(fn, robot: Robot, q, obstacles, chunk: int) -> jax.Array:
+    """fn(q) -> (...,) over chunks of `chunk` configurations when the batch is larger and
+    nothing else carries the batch (no per-element base, no scene axes)."""
+    q = robot.check_q(q)
+    batch = tuple(q.shape[:-1])
+    B = int(np.prod(batch, dtype=np.int64))
+    base = robot.T_world_base
+    if (B <= chunk or (base is not None and base.ndim > 2)
+            or (obstacles is not None and _scene_shape(obstacles))):
+        return fn(q)
+    n, k = q.shape[-1], -(-B // chunk)
+    flat = q.reshape(B, n)
+    if k * chunk > B:  # pad with copies of the first configuration, dropped below
+        flat = jnp.concatenate([flat, jnp.broadcast_to(flat[:1], (k * chunk - B, n))])
+    out = jax.lax.map(fn, flat.reshape(k, chunk, n))
+    return out.reshape(k * chunk)[:B].reshape(batch)
+
+
 def _batch(robot: Robot, q, obstacles) -> tuple[int, ...]:
     """The result's batch shape when nothing is checked (no pairs, no obstacles)."""
     batch = robot.check_q(q).shape[:-1]
@@ -438,10 +470,13 @@ def min_distance(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None = 
                  self_collision: bool = True) -> jax.Array:
     """(...,) the smallest signed distance over self pairs and obstacles (the clearance);
     +inf when nothing is checked for some configuration."""
-    out = _reduce(robot, geom, q, obstacles, self_collision,
-                  lambda d, axes: jnp.min(d, axis=axes, initial=jnp.inf), jnp.minimum)
-    return out if out is not None else jnp.full(_batch(robot, q, obstacles), jnp.inf,
-                                                robot.check_q(q).dtype)
+    def run(q):
+        out = _reduce(robot, geom, q, obstacles, self_collision,
+                      lambda d, axes: jnp.min(d, axis=axes, initial=jnp.inf), jnp.minimum)
+        return out if out is not None else jnp.full(_batch(robot, q, obstacles), jnp.inf,
+                                                    robot.check_q(q).dtype)
+
+    return _in_chunks(run, robot, q, obstacles, _chunk(geom, obstacles, self_collision))
 
 
 def in_collision(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None = None, *,
@@ -464,10 +499,17 @@ def collision_cost(robot: Robot, geom: Geometry, q, obstacles: Obstacles | None 
     every clearance is at least `margin`, smooth (C1) everywhere, usable in any loss."""
     if not margin > 0:
         raise ValueError(f"margin: expected a positive distance in metres, got {margin}")
-    out = _reduce(robot, geom, q, obstacles, self_collision,
-                  lambda d, axes: jnp.sum(penalty(d, margin), axis=axes), jnp.add)
-    return out if out is not None else jnp.zeros(_batch(robot, q, obstacles),
-                                                 robot.check_q(q).dtype)
+    def run(q):
+        out = _reduce(robot, geom, q, obstacles, self_collision,
+                      lambda d, axes: jnp.sum(penalty(d, margin), axis=axes), jnp.add)
+        return out if out is not None else jnp.zeros(_batch(robot, q, obstacles),
+                                                     robot.check_q(q).dtype)
+
+    # In one pass, not in chunks: jit(value_and_grad) of the chunked sum returned a wrong
+    # value (411.88 for 411.90, Panda, B = 600, chunks of 256) under XLA_FLAGS
+    # --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false (either alone,
+    # or neither, was exact), so the differentiable entry point does not loop.
+    return run(q)
 
 
 # ------------------------------------------------------------------------------------------------
