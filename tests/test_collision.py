@@ -605,6 +605,26 @@ def test_collision_aware_ik(panda):
     assert len(pairs) > 10 and min(pairs) >= 0
 
 
+@needs_erd
+def test_batched_nullspace_cost_matches_the_vmapped_form(panda):
+    """solve_ik calls collision.ik_cost (marked batched) on whole (N, n) batches; its values
+    and gradients equal those of the same cost vmapped over single configurations."""
+    from jaxkin.ik.solve import _secondary
+
+    robot, geom, urdf, fns = panda
+    cost = C.ik_cost(fns["pruned"], margin=0.05)
+    assert cost.batched
+    links = (robot.link_index("panda_hand"),)
+    batched = _secondary(cost, robot, links)
+    vmapped = _secondary(lambda r, q1: cost(r, q1), robot, links)
+    rng = np.random.default_rng(6)
+    lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
+    q = jnp.asarray(lo + (hi - lo) * rng.uniform(size=(5, robot.num_joints)))
+    for a, b in zip(batched, vmapped, strict=True):
+        np.testing.assert_allclose(np.asarray(a(q)), np.asarray(b(q)), rtol=1e-12, atol=1e-14)
+    assert float(np.abs(np.asarray(batched[1](q))).max()) > 0
+
+
 def test_collision_free_reachability_map():
     """A UR5 (capsules along its links) over a floor at z = -0.05: the collision-free map counts
     exactly the samples whose capsule end points all clear the floor by their radius (closed

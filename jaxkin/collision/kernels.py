@@ -167,7 +167,8 @@ def _capsule_capsule_jvp(primals, tangents):
 
 
 def _sort(values: list) -> list:
-    """Elementwise ascending sort of a short list of same-shape arrays (odd-even merges)."""
+    """Elementwise ascending sort of a short list of same-shape arrays (odd-even transposition:
+    n rounds of neighbour compare-and-swap)."""
     v = list(values)
     n = len(v)
     for rnd in range(n):

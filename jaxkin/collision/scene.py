@@ -137,16 +137,12 @@ _COMPONENT = {
 _ARRAY = {("box", "box"): D.box_box}
 
 
-def _stacked(kind: str, args: tuple) -> tuple:
-    """Component arguments of one kind as the (..., 3) arrays of `jaxkin.collision.distance`."""
+def _stacked_box(args: tuple) -> tuple:
+    """Component box arguments (R rows, c, h) as the (..., 3, 3), (..., 3), (..., 3) arrays of
+    `jaxkin.collision.distance.box_box`, the one kernel still written on arrays."""
     vec = lambda v: jnp.stack(jnp.broadcast_arrays(*v), axis=-1)  # noqa: E731
-    if kind == "sphere":
-        return vec(args[0]), args[1]
-    if kind == "capsule":
-        return vec(args[0]), vec(args[1]), args[2]
-    if kind == "box":
-        return jnp.stack([vec(row) for row in args[0]], axis=-2), vec(args[1]), vec(args[2])
-    return vec(args[0]), args[1]
+    R, c, h = args
+    return jnp.stack([vec(row) for row in R], axis=-2), vec(c), vec(h)
 
 
 def _distance(ka: str, a: tuple, kb: str, b: tuple) -> jax.Array:
@@ -155,7 +151,7 @@ def _distance(ka: str, a: tuple, kb: str, b: tuple) -> jax.Array:
         (ka, a), (kb, b) = (kb, b), (ka, a)
     if (ka, kb) in _COMPONENT:
         return _COMPONENT[ka, kb](*a, *b)
-    return _ARRAY[ka, kb](*_stacked(ka, a), *_stacked(kb, b))
+    return _ARRAY[ka, kb](*_stacked_box(a), *_stacked_box(b))
 
 
 @functools.lru_cache(maxsize=64)
@@ -409,6 +405,8 @@ def _reduce(robot, geom, q, obstacles, self_collision: bool, reduce, combine) ->
     """combine over the distance blocks of reduce(block, pair axes), or None without any
     block: one kernel and its reduction per block, which XLA fuses, instead of materialising
     and concatenating every distance first."""
+    if obstacles is None and not self_collision:
+        raise ValueError("nothing to check: self_collision=False and no obstacles")
     q = robot.check_q(q)
     P = _columns(robot, geom, q)
     blocks, full = [], P.batch
@@ -418,8 +416,6 @@ def _reduce(robot, geom, q, obstacles, self_collision: bool, reduce, combine) ->
     if self_collision:
         pad = (1,) * (len(full) - len(P.batch))
         blocks += [d.reshape(d.shape[0], *pad, *P.batch) for d in _self_blocks(P, geom)]
-    if obstacles is None and not self_collision:
-        raise ValueError("nothing to check: self_collision=False and no obstacles")
     out = None
     for x in blocks:
         r = jnp.broadcast_to(reduce(x, tuple(range(x.ndim - len(full)))), full)
