@@ -25,17 +25,19 @@ import jax
 import numpy as np
 
 
-def _fresh_jit(fn: Callable) -> Any:
-    """A new `jax.jit` wrapper around `fn` (jitted or not).
+def _fresh_jit(fn: Callable, compiler_options: Mapping[str, Any] | None = None) -> Any:
+    """A new `jax.jit` wrapper around `fn` (jitted or not), compiled with `compiler_options`.
 
     jax caches executables per wrapped function object, so re-jitting `fn` itself after any
     earlier call (e.g. while preparing inputs) would report a cache hit as the compile time.
     A fresh closure misses that cache, so `compile_s` is a cold trace + lower + compile.
     """
-    return jax.jit(lambda *args: fn(*args))
+    return jax.jit(lambda *args: fn(*args),
+                   compiler_options=None if compiler_options is None else dict(compiler_options))
 
 
-def timeit(fn: Callable, *args: Any, repeats: int = 20, warmup: int = 2) -> dict[str, float]:
+def timeit(fn: Callable, *args: Any, repeats: int = 20, warmup: int = 2,
+           compiler_options: Mapping[str, Any] | None = None) -> dict[str, float]:
     """Time a jitted call: compile time apart, then the median of `repeats` steady-state calls.
 
     `fn` (jitted or not) is wrapped in a fresh `jax.jit`, and compile time is the wall time of
@@ -51,13 +53,17 @@ def timeit(fn: Callable, *args: Any, repeats: int = 20, warmup: int = 2) -> dict
             timed).
         repeats: number of timed calls.
         warmup: number of untimed calls before timing starts.
+        compiler_options: XLA options for the wrapping jit (None: XLA's defaults). A jaxkin
+            entry point called at top level compiles with `jaxkin.compiled.OPTIONS`; pass
+            those to time it as it runs when called, since under the wrapper's jit it is a
+            nested jit and the wrapper's options decide.
     Returns:
         dict with `median_s`, `p95_s`, `min_s` (per call, seconds), `compile_s` (seconds) and
         `repeats`.
     """
     if repeats < 1:
         raise ValueError(f"repeats: expected >= 1, got {repeats}")
-    jitted = _fresh_jit(fn)
+    jitted = _fresh_jit(fn, compiler_options)
 
     t0 = time.perf_counter()
     compiled = jitted.lower(*args).compile()

@@ -6,7 +6,9 @@ effector ``panda_hand_tcp``) and get the same configurations (uniform within the
 seed 0; `robots_for_bench`). What is timed, per batch size B:
 
 * jaxkin closed form, `jaxkin.hessian(robot, q, ee, frame)` (float32, (B, 6, 7, 7)) in the
-  ``"world_aligned"`` frame (what `hessian0` computes, rows swapped) and ``"space"``;
+  ``"world_aligned"`` frame (what `hessian0` computes, rows swapped) and ``"space"``, compiled
+  as the call compiles itself (`jaxkin.compiled.OPTIONS`, XLA:CPU's classic emitters), and
+  again inside a user's plain `jax.jit`, where XLA's default options apply;
 * jaxkin `jax.vmap(jax.jacfwd(jaxkin.jacobian))` in the same frames: the autodiff Hessian a
   JAX user would write, jitted the same way;
 * a jitted ``x + 1`` on a float32 array of the output's size (B, 6, 7, 7): the memory floor of
@@ -46,6 +48,7 @@ sys.path.insert(1, os.path.dirname(_HERE))  # the repo root, when jaxkin is not 
 FULL_BATCHES = (1, 256, 4096, 65536)
 QUICK_BATCHES = (1, 256, 4096)
 GOAL = 1e6  # configs/s at B = 65536 (issue 16)
+UNDER_JIT = "jaxkin closed form, in a user's jax.jit"
 
 
 def _parse() -> argparse.Namespace:
@@ -101,6 +104,7 @@ def main() -> None:
     from _harness import device_info, print_header, print_table, timeit
 
     import jaxkin
+    from jaxkin import compiled
 
     try:
         import roboticstoolbox as rtb
@@ -207,9 +211,11 @@ def main() -> None:
     for B in args.batches:
         q = jax.device_put(q_jk[:B])
         for frame in ("world_aligned", "space"):
-            for lib, fn in (("jaxkin closed form", closed(frame)),
-                            ("jacfwd(jacobian)", autodiff(frame))):
-                r = timeit(fn, q, repeats=planner.repeats((lib, frame), B), warmup=2)
+            for lib, fn, opts in (("jaxkin closed form", closed(frame), compiled.OPTIONS),
+                                  (UNDER_JIT, closed(frame), None),
+                                  ("jacfwd(jacobian)", autodiff(frame), None)):
+                r = timeit(fn, q, repeats=planner.repeats((lib, frame), B), warmup=2,
+                           compiler_options=opts)
                 add(lib, frame, B, r, compile_s=r["compile_s"])
         x = jax.device_put(jnp.zeros((B, 6, n, n), jnp.float32))
         r = timeit(lambda x: x + 1.0, x, repeats=planner.repeats(("floor", "-"), B), warmup=2)
@@ -254,12 +260,15 @@ def main() -> None:
           "against world_aligned)")
     print_table(rows, ["library", "frame", "B", "us/call", "best us", "configs/s", "compile s",
                        "closed form vs this", "note"])
-    big = [r for r in rows if r["library"] == "jaxkin closed form" and r["B"] == 65536]
-    pages = (" (malloc asking for huge pages)"
+    big = [r for r in rows if r["library"] in ("jaxkin closed form", UNDER_JIT)
+           and r["B"] == 65536]
+    pages = (", malloc asking for huge pages"
              if rb.HUGE_PAGES in os.environ.get("GLIBC_TUNABLES", "") else "")
     for r in big:
-        print(f"goal (issue 16): >= {GOAL:,.0f} configs/s at B = 65536, {r['frame']}{pages}: "
-              f"{r['configs/s']:,.0f} configs/s ({'met' if r['configs/s'] >= GOAL else 'not met'})")
+        how = "as called" if r["library"] == "jaxkin closed form" else "in a user's jax.jit"
+        print(f"goal (issue 16): >= {GOAL:,.0f} configs/s at B = 65536, {r['frame']} ({how}"
+              f"{pages}): {r['configs/s']:,.0f} configs/s "
+              f"({'met' if r['configs/s'] >= GOAL else 'not met'})")
     end_load = rb.load_average()
     print(f"\nload average at end: {end_load}; timing took {time.perf_counter() - t_start:.0f} s")
     if args.out:
