@@ -3,8 +3,9 @@
 `program(fn, **jit_kwargs)` is `jax.jit(fn, **jit_kwargs)` that, called at top level (no
 tracer among its arguments), compiles with `OPTIONS`; called under a user's `jit`, `grad` or
 `vmap` it is the plain jit, and the user's compilation decides (JAX accepts compiler options
-only on a top-level jit). If the installed XLA does not know an option, the first call says so
-with a warning and every call from then on uses the plain jit.
+only on a top-level jit); to keep the options for a function of your own that calls jaxkin,
+jit it with `program` instead of `jax.jit`. If the installed XLA does not know an option, the
+first call says so with a warning and every call from then on uses the plain jit.
 
 `OPTIONS` turns off XLA:CPU's fusion emitters (the default in current jaxlibs) for the
 program, so it is compiled by the classic loop emitters: measured on two 2-core machines,
