@@ -125,9 +125,11 @@ def _rt_mul(R_d: jax.Array, X: jax.Array) -> jax.Array:
     return sum(R_d[..., j, :, None] * X[..., j, None, :] for j in range(3))
 
 
-def poses(robot: Robot, q: jax.Array, links: tuple[int, ...]) -> jax.Array:
-    """World poses (N, L, 3, 4) of `links` for q (N, n); robot already in q's dtype."""
-    return tree.transforms(robot, q, links, rows=3)
+def poses(robot: Robot, q: jax.Array, links: tuple[int, ...], layout: str = "auto"
+          ) -> jax.Array:
+    """World poses (N, L, 3, 4) of `links` for q (N, n); robot already in q's dtype
+    (`layout` as for `tree.transforms`)."""
+    return tree.transforms(robot, q, links, rows=3, layout=layout)
 
 
 def residual(T: jax.Array, target: jax.Array) -> jax.Array:

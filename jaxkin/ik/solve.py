@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.compiled import program
+from jaxkin.compiled import SOLVER_OPTIONS, program
 from jaxkin.ik import gradient as _gradient
 from jaxkin.ik import implicit as _implicit
 from jaxkin.ik import linalg
@@ -119,10 +119,14 @@ def _pose_features(T: jax.Array, weights: jax.Array) -> jax.Array:
 
 @functools.partial(jax.jit, static_argnames=("links", "pool"))
 def _seed_pool(robot, weights, key, *, links, pool):
-    """`pool` uniform samples within the limits and their pose features (FK of the links)."""
+    """`pool` uniform samples within the limits and their pose features (FK of the links).
+
+    The pool's FK runs once per call, so it takes the block walk, which compiles in a
+    fraction of the component walk's time (Panda, 2,048 samples: the whole 1,024-target
+    program compiled 1.3 s faster)."""
     lo, hi, _ = P.limits(robot)
     qs = P.sample(key, (pool,), lo, hi, robot.dtype)
-    return qs, _pose_features(P.poses(robot, qs, links), weights)
+    return qs, _pose_features(P.poses(robot, qs, links, layout="blocks"), weights)
 
 
 def _nearest_seeds(qs, f_pool, target, weights, restarts):
@@ -407,7 +411,7 @@ def _prepare(robot, target, link, *, q0, active, restarts, method, pos_tol, rot_
     return links[0] if single else links, q0, pool_size(seed_pool, B), o, B
 
 
-@program(static_argnames=("link", "o", "seed_pool"))
+@program(static_argnames=("link", "o", "seed_pool"), options=SOLVER_OPTIONS)
 def _solve_ik(robot, target, weights, q0, key, *, link, o, seed_pool):
     """`solve_ik` after its host-side checks, as one program: the targets' reshape, the seed
     pool, the loop and the result's shapes (one trace and one cached executable per call
@@ -421,7 +425,7 @@ def _solve_ik(robot, target, weights, q0, key, *, link, o, seed_pool):
     return _result(out, batch, single, L, n)
 
 
-@program(static_argnames=("link", "o", "seed_pool"))
+@program(static_argnames=("link", "o", "seed_pool"), options=SOLVER_OPTIONS)
 def _solve_ik_path(robot, targets, weights, q0, key, *, link, o, seed_pool):
     """`solve_ik_path` after its host-side checks, as one program (see `_solve_ik`)."""
     robot_c, links, single, tgt, w, q0b, batch = P.prepare(robot, targets, link, weights, q0)
@@ -454,7 +458,7 @@ def _seed_pool_held(robot, weights, key, q_held, *, links, pool, mask):
     """`_seed_pool` with the coordinates outside `mask` at q_held."""
     lo, hi, _ = P.limits(robot)
     qs = jnp.where(jnp.asarray(mask), P.sample(key, (pool,), lo, hi, robot.dtype), q_held)
-    return qs, _pose_features(P.poses(robot, qs, links), weights)
+    return qs, _pose_features(P.poses(robot, qs, links, layout="blocks"), weights)
 
 
 def _result(out, batch, single, L, n, dtype=None) -> IKResult:
