@@ -103,7 +103,7 @@ def gradient_loop(robot, target, links, q_init, weights, *, cost, optimizer, pos
         q_new = P.project(q_new, lo, hi, wrap)
         if mask is not None:
             q_new = jnp.where(jnp.asarray(mask), q_new, q)
-        small = jnp.max(jnp.abs(q_new - q), axis=-1) < pos_tol
+        small = jnp.max(jnp.abs(q_new - q), axis=-1) < jnp.min(jnp.asarray(pos_tol))
         stop = ok & (small | (cost is None))
         frozen = done | stop
         q = jnp.where(frozen[:, None], q, q_new)

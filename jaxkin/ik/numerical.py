@@ -136,8 +136,8 @@ def newton_loop(
     key: jax.Array,
     *,
     method: str,
-    pos_tol: float,
-    rot_tol: float,
+    pos_tol: float | jax.Array,
+    rot_tol: float | jax.Array,
     max_iters: int,
     attempt_iters: int | jax.Array,
     nullspace=None,  # (value, gradient) of a secondary cost on (N, n) batches
@@ -350,7 +350,7 @@ def newton_loop(
             if ns_step is None:  # no secondary objective, or no null space to move in
                 done = s.done | conv_now
             else:  # keep moving in the null space until the secondary step is small
-                done = s.done | (conv_now & (ns_step < 10 * pos_tol))
+                done = s.done | (conv_now & (ns_step < 10 * jnp.min(jnp.asarray(pos_tol))))
             if nullspace is None:
                 score = jnp.where(conv_now, -1.0, cost_now).astype(dtype)
                 improve = (score < s.best_cost) | conv_now

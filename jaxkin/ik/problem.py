@@ -348,6 +348,36 @@ def _travel(robot: Robot, j: int):
     return jnp.maximum(jnp.abs(s * robot.lower[i] + o), jnp.abs(s * robot.upper[i] + o))
 
 
+ROUNDING_GUARD = 3.0
+"""Rounding guard of the success test, in units of the working dtype's epsilon (see
+`certified_tolerances`)."""
+
+
+def certified_tolerances(robot: Robot, links: tuple[int, ...], pos_tol: float, rot_tol: float,
+                         dtype) -> tuple[jax.Array, jax.Array]:
+    """Tolerances (L,) each for the solver's own success test, tightened by rounding guards.
+
+    The solver measures its error with FK in the working dtype, against a target already
+    rounded to it; in float32 that measure differs from the exact error by up to about 2 eps
+    times the chain's length scale (Panda and UR5, 10^5 configurations each: at most
+    2.6e-7 m of FK rounding plus 6.6e-8 m of target rounding, about 2 eps x 1.42 m). A solve
+    that stopped at 9.7e-7 m by its own measure could so be 1.0e-6 m away in truth. The test
+    therefore asks for pos_tol - ROUNDING_GUARD eps s_l, with s_l = |anchor_l| + reach_l
+    (`reach_bounds`, a bound on every position along link l's chain), and
+    rot_tol - ROUNDING_GUARD eps m_l, m_l the moving joints on the chain; never below a
+    quarter of the tolerance. In float64 the guards are below 1e-14 and change nothing.
+    """
+    eps = float(jnp.finfo(dtype).eps)
+    anchors, reach = reach_bounds(robot, links)
+    scale = jnp.linalg.norm(anchors, axis=-1) + reach
+    moving = jnp.asarray([sum(robot.link_joint[i] >= 0
+                              and robot.joints[robot.link_joint[i]].kind != "fixed"
+                              for i in robot.ancestors(link)) for link in links], dtype)
+    pos = jnp.maximum(pos_tol - ROUNDING_GUARD * eps * scale, 0.25 * pos_tol)
+    rot = jnp.maximum(rot_tol - ROUNDING_GUARD * eps * moving, 0.25 * rot_tol)
+    return pos.astype(dtype), rot.astype(dtype)
+
+
 def reach_bounds(robot: Robot, links: tuple[int, ...]):
     """(anchors (L, 3), reach (L,)): every configuration within the limits puts link l's
     origin within reach[l] of anchors[l], the origin of its chain's first moving joint (fixed

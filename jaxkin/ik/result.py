@@ -37,7 +37,10 @@ class IKResult(NamedTuple):
             wrapped to (-pi, pi]); the best configuration found where not successful. Joints
             held by `active=` are exactly their `q0` values.
         success: (...) bool, every target link within `pos_tol` and `rot_tol` (over the axes
-            with non-zero weight).
+            with non-zero weight), by a test that leaves room for the working dtype's rounding
+            (in float32 about 5e-7 m of the default 1e-6 m on a 7-DOF arm;
+            `jaxkin.ik.problem.certified_tolerances`), so that a success is one by exact
+            arithmetic too.
         position_error: (...) metres, or (..., L) for a list of links: |p - p_target| over the
             weighted axes, measured by FK of the returned q.
         rotation_error: (...) or (..., L) radians: the angle of R_target^T R over the weighted

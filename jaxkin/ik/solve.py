@@ -164,28 +164,32 @@ def _loop(robot, tgt, links, q_init, weights, key, candidates, o, attempt=None, 
     """One batched solve of the flattened (N, ...) problem by o["method"]: (q, iters, r, J),
     J the method's Jacobian at q (None for the gradient method)."""
     rg = jax.lax.stop_gradient
+    pos_tol, rot_tol = P.certified_tolerances(rg(robot), links, o["pos_tol"], o["rot_tol"],
+                                              q_init.dtype)
     if o["method"] == "gradient":
         q_sol, iters = _gradient.gradient_loop(
             rg(robot), rg(tgt), links, q_init, weights, cost=o["cost"],
-            optimizer=o["optimizer"], pos_tol=o["pos_tol"], rot_tol=o["rot_tol"],
+            optimizer=o["optimizer"], pos_tol=pos_tol, rot_tol=rot_tol,
             max_iters=o["max_iters"], mask=o["mask"])
         return q_sol, iters, P.residual(P.poses(rg(robot), q_sol, links), rg(tgt)), None
     return _numerical.newton_loop(
         rg(robot), rg(tgt), links, q_init, weights, key, method=o["method"],
-        pos_tol=o["pos_tol"], rot_tol=o["rot_tol"], max_iters=o["max_iters"],
+        pos_tol=pos_tol, rot_tol=rot_tol, max_iters=o["max_iters"],
         attempt_iters=o["attempt_iters"] if attempt is None else attempt,
         nullspace=_secondary(o["nullspace"], rg(robot), links),
         nullspace_gain=o["nullspace_gain"], candidates=candidates, mask=o["mask"],
         reseed=reseed, group=group, sequential=o["nullspace"] is None, skip=skip)
 
 
-def _ok(robot, q, r, weights, o):
-    """(success, pos, rot) of flattened solutions q (N, n) with residuals r (N, L, 6)."""
+def _ok(robot, q, r, weights, o, links):
+    """(success, pos, rot) of flattened solutions q (N, n) with residuals r (N, L, 6), by the
+    tolerances tightened for rounding (`problem.certified_tolerances`)."""
     lo, hi, wrap = P.limits(robot)
     pos, rot = P.errors(r, weights[None])
+    pos_tol, rot_tol = P.certified_tolerances(robot, links, o["pos_tol"], o["rot_tol"], r.dtype)
     # Continuous coordinates are wrapped by the solver (or held at q0 as given).
     inside = jnp.all(wrap | ((q >= lo) & (q <= hi)), axis=-1)
-    return jnp.all((pos <= o["pos_tol"]) & (rot <= o["rot_tol"]), axis=-1) & inside, pos, rot
+    return jnp.all((pos <= pos_tol) & (rot <= rot_tol), axis=-1) & inside, pos, rot
 
 
 def _seeded_solve(robot, target, weights, q0, key, pool, links, o):
@@ -217,7 +221,7 @@ def _seeded_solve(robot, target, weights, q0, key, pool, links, o):
     skip = (far[:, None] & (jnp.arange(restarts) > 0)).reshape(B * restarts)
     q_sol, iters, r, J = _loop(robot, tgt, links, q_init, weights, k_loop, candidates, o,
                                group=restarts, skip=skip)
-    ok, _, _ = _ok(robot, q_sol, r, weights, o)
+    ok, _, _ = _ok(robot, q_sol, r, weights, o, links)
     c = 0.5 * jnp.sum((r * weights) ** 2, axis=(-1, -2))
     score = (~ok).astype(dtype) + c / (1.0 + c)  # none converged: the lowest cost
     secondary = _secondary(o["nullspace"], rg(robot), links)
@@ -269,7 +273,7 @@ def _beyond_reach(robot, target, links, weights, o):
 def _finish(robot, target, weights, q, iters, r, J, links, o):
     """Errors, success, status, reach and implicit gradients of flattened solutions."""
     rg = jax.lax.stop_gradient
-    ok, pos, rot = _ok(rg(robot), q, r, weights, o)
+    ok, pos, rot = _ok(rg(robot), q, r, weights, o, links)
     dist, reach, far = _beyond_reach(rg(robot), rg(target), links, weights, o)
     sing = _singular(rg(robot), q, rg(J), rg(target), links, weights, o["mask"],
                      o["task_rows"])
