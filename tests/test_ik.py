@@ -165,3 +165,40 @@ def test_bad_input_raises_clear_errors():
         jaxkin.solve_ik(robot, T[0], [link, link])
     with pytest.raises(ValueError, match="nullspace"):
         jaxkin.solve_ik(robot, T, link, nullspace="nearest")
+
+
+def test_float32_successes_hold_in_exact_arithmetic():
+    """A float32 solve measures its error with float32 FK against a float32-rounded target,
+    which is off from the exact error by up to ~3e-7 m on the Panda; every success it
+    reports must still be within the tolerances by Pinocchio's float64 FK against the
+    float64 target. (With the success test at the bare 1e-6 m, this batch had 3 reported
+    successes at 1.00-1.04e-6 m.)"""
+    robot64 = jaxkin.robots.get("panda", dtype=jnp.float64)
+    link = jaxkin.robots.end_effector(robot64)
+    lo, hi = np.asarray(robot64.lower), np.asarray(robot64.upper)
+    q = lo + (hi - lo) * np.random.default_rng(2).uniform(size=(256, robot64.num_joints))
+    T = np.asarray(jaxkin.link_pose(robot64, jnp.asarray(q), link))
+    res = jaxkin.solve_ik(robot64.astype(jnp.float32), jnp.asarray(T, jnp.float32), link)
+    ok = np.flatnonzero(np.asarray(res.success))
+    assert len(ok) >= 250
+    for i in ok:
+        T_pin = pin_pose("panda", link, np.asarray(res.q[i], np.float64))
+        assert np.linalg.norm(T_pin[:3, 3] - T[i, :3, 3]) < 1e-6, i
+        assert rotation_angle(T_pin[:3, :3].T @ T[i, :3, :3]) < 1e-5, i
+
+
+def test_certified_tolerances_guard_float32_rounding_only():
+    from jaxkin.ik import problem
+
+    robot = jaxkin.robots.get("panda", dtype=jnp.float64)
+    links = problem.parse_links(robot, jaxkin.robots.end_effector(robot))[0]
+    anchors, reach = problem.reach_bounds(robot, links)
+    scale = float(np.linalg.norm(anchors[0]) + reach[0])  # about 1.42 m
+    eps32 = float(np.finfo(np.float32).eps)
+    pos, rot = problem.certified_tolerances(robot, links, 1e-6, 1e-5, jnp.float32)
+    np.testing.assert_allclose(float(pos[0]), 1e-6 - 3 * eps32 * scale, rtol=1e-6)
+    np.testing.assert_allclose(float(rot[0]), 1e-5 - 3 * eps32 * 7, rtol=1e-6)
+    pos64, rot64 = problem.certified_tolerances(robot, links, 1e-6, 1e-5, jnp.float64)
+    assert abs(float(pos64[0]) - 1e-6) < 1e-14 and abs(float(rot64[0]) - 1e-5) < 1e-14
+    tight, _ = problem.certified_tolerances(robot, links, 1e-7, 1e-5, jnp.float32)
+    assert float(tight[0]) == pytest.approx(0.25e-7)  # a floor, not a negative tolerance
