@@ -111,6 +111,10 @@ def _parse() -> argparse.Namespace:
     p.add_argument("--jaxkin-only", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="write machine-readable results (JSON) here")
+    p.add_argument("--user-jit", action="store_true",
+                   help="time jaxkin inside a plain jax.jit (XLA's default options) instead of "
+                        "as its entry points compile themselves when called "
+                        "(jaxkin.compiled.OPTIONS)")
     args = p.parse_args()
     if args.quick:
         args.repeats, args.budget = min(args.repeats, 5), min(args.budget, 0.5)
@@ -160,6 +164,8 @@ def main() -> None:
         "load average at start": rb.load_average(),
         "threads": threads,
         "XLA_FLAGS": os.environ.get("XLA_FLAGS", "(unset)"),
+        "jaxkin compiled": ("inside a plain jax.jit (XLA's default options)" if args.user_jit
+                            else "as called (jaxkin.compiled.OPTIONS)"),
         "torch": vers["torch"] + (f", {torch.get_num_threads()} threads" if torch else ""),
         "pytorch_kinematics": vers["pytorch_kinematics"],
         "pyroki": vers["pyroki"],
@@ -203,7 +209,8 @@ def main() -> None:
         print(f"wrote {args.out}")
     same = ["--jaxkin-only", "--robots", ",".join(args.robots),
             "--batches", ",".join(str(b) for b in args.batches),
-            "--repeats", str(args.repeats), "--budget", str(args.budget)]
+            "--repeats", str(args.repeats), "--budget", str(args.budget),
+            *(["--user-jit"] if args.user_jit else [])]
     if args.huge_pages and not args.jaxkin_only:
         rb.rerun_with_huge_pages(__file__, ["--threads", str(args.threads), *same],
                                  "jaxkin alone, malloc asking for huge pages, same batches")
@@ -394,8 +401,14 @@ def _bench_robot(
             }
         )
 
+    from jaxkin import compiled
+
     def jax_case(lib, op, fn, q, B):
-        r = timeit(fn, q, repeats=timer.repeats((lib, op), B), warmup=2)
+        # jaxkin as called: its programs compile with jaxkin.compiled.OPTIONS, which a
+        # plain wrapping jit would replace by XLA's defaults (--user-jit times that).
+        mine = lib.startswith("jaxkin") and not args.user_jit
+        r = timeit(fn, q, repeats=timer.repeats((lib, op), B), warmup=2,
+                   compiler_options=compiled.OPTIONS if mine else None)
         add(lib, op, B, r, compile_s=r["compile_s"])
 
     def host_case(lib, op, fn, B, scale=1.0, note=None):

@@ -79,6 +79,10 @@ def _parse() -> argparse.Namespace:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="write machine-readable results (JSON) here")
+    p.add_argument("--user-jit", action="store_true",
+                   help="time jaxkin inside a plain jax.jit (XLA's default options) instead of "
+                        "as its entry points compile themselves when called "
+                        "(jaxkin.compiled.OPTIONS)")
     args = p.parse_args()
     if args.quick:
         args.repeats, args.budget = min(args.repeats, 5), min(args.budget, 0.5)
@@ -109,6 +113,7 @@ def main() -> None:
     from _harness import device_info, print_header, print_table, timeit
 
     import jaxkin
+    from jaxkin import compiled
 
     try:
         import pinocchio as pin
@@ -133,6 +138,8 @@ def main() -> None:
         "load average at start": rb.load_average(),
         "threads": threads,
         "XLA_FLAGS": os.environ.get("XLA_FLAGS", "(unset)"),
+        "jaxkin compiled": ("inside a plain jax.jit (XLA's default options)" if args.user_jit
+                            else "as called (jaxkin.compiled.OPTIONS)"),
         "torch": vers["torch"] + (f", {torch.get_num_threads()} threads" if torch else ""),
         "pytorch_kinematics": vers["pytorch_kinematics"],
         "pyroki": vers["pyroki"],
@@ -278,7 +285,11 @@ def main() -> None:
         )
 
     def jax_case(lib, frame, fn, q, B):
-        r = timeit(fn, q, repeats=planner.repeats((lib, frame), B), warmup=2)
+        # jaxkin as called: its programs compile with jaxkin.compiled.OPTIONS, which a
+        # plain wrapping jit would replace by XLA's defaults (--user-jit times that).
+        mine = lib.startswith("jaxkin") and not args.user_jit
+        r = timeit(fn, q, repeats=planner.repeats((lib, frame), B), warmup=2,
+                   compiler_options=compiled.OPTIONS if mine else None)
         add(lib, frame, B, r, compile_s=r["compile_s"])
 
     def host_case(lib, frame, fn, B, scale=1.0, note=None):
