@@ -620,6 +620,8 @@ def test_batched_nullspace_cost_matches_the_vmapped_form(panda):
     rng = np.random.default_rng(6)
     lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
     q = jnp.asarray(lo + (hi - lo) * rng.uniform(size=(5, robot.num_joints)))
+    # Jitted, as solve_ik runs them (op by op, the four took ~28 s of dispatch alone).
+    batched, vmapped = (tuple(map(jax.jit, fs)) for fs in (batched, vmapped))
     for a, b in zip(batched, vmapped, strict=True):
         np.testing.assert_allclose(np.asarray(a(q)), np.asarray(b(q)), rtol=1e-12, atol=1e-14)
     assert float(np.abs(np.asarray(batched[1](q))).max()) > 0
