@@ -20,6 +20,7 @@ nothing on other backends.
 from __future__ import annotations
 
 import functools
+import os
 import warnings
 from collections.abc import Callable
 
@@ -30,8 +31,16 @@ __all__ = ["OPTIONS", "SOLVER_OPTIONS", "program", "use_options"]
 OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 """XLA compile options of `program`s (module docstring)."""
 
-SOLVER_OPTIONS = {**OPTIONS, "xla_backend_optimization_level": 1}
-"""Options of the IK programs (`solve_ik`, `solve_ik_path`): `OPTIONS` with LLVM at -O1.
+
+def _flag_set(name: str) -> bool:
+    """Whether the process's XLA_FLAGS set `name` (an explicit flag wins over our options)."""
+    return f"--{name}=" in os.environ.get("XLA_FLAGS", "")
+
+
+SOLVER_OPTIONS = {**OPTIONS, **({} if _flag_set("xla_backend_optimization_level")
+                                else {"xla_backend_optimization_level": 1})}
+"""Options of the IK programs (`solve_ik`, `solve_ik_path`): `OPTIONS` with LLVM at -O1,
+unless XLA_FLAGS sets ``--xla_backend_optimization_level`` itself (then that level applies).
 
 Most of an IK program is its loop's bookkeeping (the queue of elements, re-seeding, the best
 iterate), small arrays where LLVM's -O2 loop optimisations buy nothing, and the solve's

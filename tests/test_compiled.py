@@ -78,3 +78,19 @@ def test_use_options_switches_to_xla_defaults():
         compiled.use_options(True)
     f(x, k=1.0)
     assert f.tuned._cache_size() == 1
+
+
+def test_an_optimization_level_in_xla_flags_wins_over_the_solver_options():
+    """conftest sets --xla_backend_optimization_level=0; the IK programs must not override it
+    with their -O1 (and without the flag they ask for -O1)."""
+    import os
+
+    assert "--xla_backend_optimization_level=" in os.environ["XLA_FLAGS"]
+    assert "xla_backend_optimization_level" not in compiled.SOLVER_OPTIONS
+    assert compiled._flag_set("xla_backend_optimization_level")
+    saved = os.environ["XLA_FLAGS"]
+    try:
+        os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
+        assert not compiled._flag_set("xla_backend_optimization_level")
+    finally:
+        os.environ["XLA_FLAGS"] = saved
