@@ -1,11 +1,10 @@
 """How jaxkin compiles its largest programs: `jax.jit` plus the XLA options chosen for them.
 
-`program(fn, **jit_kwargs)` is `jax.jit(fn, **jit_kwargs)` that compiles with `OPTIONS`
-wherever JAX accepts compiler options: called at top level, and under `vmap`, `jvp` or
-`jacfwd` with no enclosing jit. Under a user's `jit`, or in reverse mode (`grad`, `vjp`,
-`jacrev`, which stage the function into a nested jit), it is the plain jit and the user's
-compilation decides; to keep the options for a function of your own that calls jaxkin, jit
-it with `program` instead of `jax.jit`. If the installed XLA does not know an option, the
+`program(fn, **jit_kwargs)` is `jax.jit(fn, **jit_kwargs)` that, called at top level (no
+tracer among its arguments), compiles with `OPTIONS`; called under a user's `jit`, `grad` or
+`vmap` it is the plain jit, and the user's compilation decides (JAX accepts compiler options
+only on a top-level jit); to keep the options for a function of your own that calls jaxkin,
+jit it with `program` instead of `jax.jit`. If the installed XLA does not know an option, the
 first call says so with a warning and every call from then on uses the plain jit.
 
 `OPTIONS` turns off XLA:CPU's fusion emitters (the default in current jaxlibs) for the
@@ -77,14 +76,10 @@ def program(fn: Callable | None = None, /, *, options: dict | None = None, **jit
 
     @functools.wraps(fn)
     def call(*args, **kwargs):
-        if not (_STATE["enabled"] and known["yes"]):
+        if not (_STATE["enabled"] and known["yes"]) or _traced(args, kwargs):
             return plain(*args, **kwargs)
         try:
             return tuned(*args, **kwargs)
-        except ValueError as e:  # under a jit or reverse-mode autodiff: JAX refuses options
-            if "top-level" not in str(e) or not _traced(args, kwargs):
-                raise
-            return plain(*args, **kwargs)
         except jax.errors.JaxRuntimeError as e:
             if "No such compile option" not in str(e):
                 raise

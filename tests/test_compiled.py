@@ -39,24 +39,6 @@ def test_traced_callers_get_the_plain_jit():
     assert f.tuned._cache_size() == 0
 
 
-def test_forward_mode_and_vmap_at_top_level_keep_the_options():
-    """jacfwd and vmap with no enclosing jit compile the transformed program themselves, so
-    the options apply there too."""
-    f = compiled.program(_fresh(), static_argnames=("k",))
-    x = jnp.linspace(-1.0, 1.0, 8)
-    J = jax.jacfwd(lambda x: f(x, k=3.0))(x)
-    np.testing.assert_allclose(J, jax.jacfwd(lambda x: _f(x, 3.0))(x), rtol=1e-6, atol=1e-6)
-    y = jax.vmap(lambda x: f(x, k=3.0))(x[:, None])
-    np.testing.assert_allclose(y, jax.vmap(lambda x: _f(x, 3.0))(x[:, None]), rtol=1e-6)
-    # The options reach XLA there: an option XLA does not know is reported from under jacfwd,
-    # and not from under a jit (where the plain program runs).
-    g = compiled.program(_fresh(), options={"xla_jaxkin_no_such_option": True},
-                         static_argnames=("k",))
-    jax.jit(jax.jacfwd(lambda x: g(x, k=1.0)))(x)  # no warning (filterwarnings=error)
-    with pytest.warns(RuntimeWarning, match="xla_jaxkin_no_such_option"):
-        jax.jacfwd(lambda x: g(x, k=1.0))(x)
-
-
 def test_an_unknown_option_warns_once_and_falls_back():
     f = compiled.program(_fresh(), options={"xla_jaxkin_no_such_option": True},
                          static_argnames=("k",))
