@@ -45,8 +45,8 @@ Most of an IK program is its loop's bookkeeping (the queue of elements, re-seedi
 iterate), small arrays where LLVM's -O2 loop optimisations buy nothing, and the solve's
 compile time is mostly LLVM's. Measured on a 2-core EPYC (Panda, float32, defaults): the
 first 1,024-target `solve_ik` compiled in 9.1-11.2 s at -O1 against 13.8-14.2 s at -O2, and
-a single target in 6.3-7.9 s against 9.6-10.0 s, with the same answers and the same solve
-times within the machine's noise."""
+a single target in 6.3-7.9 s against 9.6-10.0 s, with the same success rates and the same
+solve times within the machine's noise."""
 
 _STATE = {"enabled": True}
 

@@ -370,9 +370,7 @@ def certified_tolerances(robot: Robot, links: tuple[int, ...], pos_tol: float, r
     eps = float(jnp.finfo(dtype).eps)
     anchors, reach = reach_bounds(robot, links)
     scale = jnp.linalg.norm(anchors, axis=-1) + reach
-    moving = jnp.asarray([sum(robot.link_joint[i] >= 0
-                              and robot.joints[robot.link_joint[i]].kind != "fixed"
-                              for i in robot.ancestors(link)) for link in links], dtype)
+    moving = jnp.asarray([len(tree.moving_path(robot, link)) for link in links], dtype)
     pos = jnp.maximum(pos_tol - ROUNDING_GUARD * eps * scale, 0.25 * pos_tol)
     rot = jnp.maximum(rot_tol - ROUNDING_GUARD * eps * moving, 0.25 * rot_tol)
     return pos.astype(dtype), rot.astype(dtype)
